@@ -1,0 +1,98 @@
+"""Static solver configuration: everything that changes the compiled program.
+
+A `SolverConfig` is hashable and is closed over (never traced). Two runs with the same config and
+particle count share one compilation whatever their `FluidParams`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+SHIFT_VELOCITY = ("absolute", "relative")
+WALL_STRESS = ("shepard", "zero")
+
+
+@dataclasses.dataclass(frozen=True)
+class SolverConfig:
+    """Static configuration of the SPH solver.
+
+    Attributes:
+        dx: initial particle spacing Δx [m].
+        n_fluid: number of fluid particles (they come first in the state arrays; wall particles
+            follow and never move).
+        box: (Lx, Ly) of the neighbour-search box [m]; positions are taken relative to `origin`.
+        origin: lower-left corner of the box [m].
+        periodic_x: periodic in x with period Lx (otherwise the box is a bounding box and a
+            particle leaving it ends the run).
+        h_factor: h = h_factor · Δx (spec §2: 1.5).
+        free_surface: run free-surface detection (spec §4).
+        shifting: particle shifting with Taylor correction (spec §4).
+        shift_band: tangential shifting law also for particles within 2h of a surface particle
+            (spec §4 "near-surface band" [choice]); uses the previous step's surface flags.
+        shift_velocity: "absolute" uses |v_i|, "relative" uses |v_i − v̄| (v̄ the mean fluid
+            velocity) in δr = −A h |v| Δt ∇C [choice].
+        shift_cap: cap on |δr| per step, in units of Δx [choice: 0.1].
+        surface_threshold: ρ*/ρ₀ below which a particle is a surface candidate (paper: 0.97).
+        wall_stress: polymer stress on wall particles: "shepard" (extrapolated from the fluid,
+            spec §3 [choice]) or "zero".
+        artificial_stress: Monaghan (2000)/Gray et al. (2001) artificial stress (spec §9).
+        art_eps, art_n: ε and n of the artificial stress (0.3, 4).
+        skin: neighbour-list skin in units of Δx (rebuild when a particle moved skin/2).
+        capacity_multiplier: jax-md neighbour capacity multiplier at allocation.
+        check_box: end the run when a particle leaves the box (free-space scenes).
+        n_wall: number of wall particles (they follow the fluid particles).
+        wall_pairs_per_particle: static size of the fluid–wall pair window per wall particle
+            (a wall particle of the top layer has 15 fluid neighbours on an undisturbed lattice).
+    """
+
+    dx: float
+    n_fluid: int
+    box: tuple[float, float]
+    n_wall: int = 0
+    origin: tuple[float, float] = (0.0, 0.0)
+    periodic_x: bool = False
+    h_factor: float = 1.5
+    free_surface: bool = True
+    shifting: bool = True
+    shift_band: bool = True
+    shift_velocity: str = "absolute"
+    shift_cap: float = 0.1
+    surface_threshold: float = 0.97
+    wall_stress: str = "shepard"
+    artificial_stress: bool = False
+    art_eps: float = 0.3
+    art_n: float = 4.0
+    skin: float = 0.5
+    capacity_multiplier: float = 1.25
+    check_box: bool = True
+    wall_pairs_per_particle: float = 15.0
+
+    def __post_init__(self):
+        if self.shift_velocity not in SHIFT_VELOCITY:
+            raise ValueError(
+                f"shift_velocity must be one of {SHIFT_VELOCITY}, got {self.shift_velocity!r}"
+            )
+        if self.wall_stress not in WALL_STRESS:
+            raise ValueError(f"wall_stress must be one of {WALL_STRESS}, got {self.wall_stress!r}")
+        if not self.dx > 0:
+            raise ValueError(f"dx must be > 0, got {self.dx}")
+
+    @property
+    def h(self) -> float:
+        """Smoothing length h [m]."""
+        return self.h_factor * self.dx
+
+    @property
+    def r_cut(self) -> float:
+        """Kernel support radius 2h [m]."""
+        return 2.0 * self.h
+
+    @property
+    def wall_pair_capacity(self) -> int:
+        """Size of the fluid–wall pair window (see `equations.wall_window`)."""
+        return max(16, int(self.wall_pairs_per_particle * self.n_wall + 0.999))
+
+    @property
+    def area(self) -> float:
+        """Particle area Δx² [m²] (mass per unit depth is ρ₀Δx², spec §2)."""
+        return self.dx * self.dx

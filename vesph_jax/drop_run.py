@@ -1,0 +1,253 @@
+"""High-level API for one drop-impact run: validate, build, choose Δt, simulate, diagnose.
+
+    >>> from vesph_jax.drop_run import RunOptions, run_drop
+    >>> res = run_drop(RunOptions(re=5, wi=1, beta=0.1, dx=4e-4, t_end=6))
+    >>> res.summary["d_max"]
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from typing import Any
+
+import numpy as np
+
+from . import diagnostics
+from .scenes.drop import DropImpact
+
+#: The paper's fixed time step [s] (Xu & Zhou 2024), available as `dt="paper"`.
+PAPER_DT = 1e-6
+
+#: Solver [choice] items settable with `--set KEY=VALUE` (SolverConfig fields).
+SOLVER_CHOICES = {
+    "shift_band": bool,
+    "shift_velocity": str,
+    "shift_cap": float,
+    "surface_threshold": float,
+    "wall_stress": str,
+    "artificial_stress": bool,
+    "art_eps": float,
+    "art_n": float,
+    "skin": float,
+    "capacity_multiplier": float,
+    "h_factor": float,
+}
+#: Scene [choice] items settable with `--set KEY=VALUE` (DropImpact fields).
+SCENE_CHOICES = {
+    "d0": float,
+    "rho0": float,
+    "v0": float,
+    "g": float,
+    "c": float,
+    "height": float,
+    "wall_half_width": float,
+    "wall_layers": int,
+    "top": float,
+    "shift_a": float,
+}
+#: Run-level items settable with `--set`.
+RUN_CHOICES = {"save_every": float, "v_bound_factor": float, "chunk_steps": int}
+
+
+@dataclasses.dataclass
+class RunOptions:
+    """Everything that defines a drop-impact run (defaults: the validation case, spec §6).
+
+    Attributes:
+        re, wi, beta, dx: as in `DropImpact`.
+        t_end: end time in units of d₀/V.
+        dt: "auto" (stability limits, spec §5), "paper" (1e-6 s) or a number of seconds.
+        precision: "float32" or "float64".
+        shifting: particle shifting on/off.
+        save_every: save interval in units of d₀/V.
+        v_bound_factor: the a-priori velocity bound is this × the impact speed.
+        chunk_steps: steps per compiled chunk (progress and overflow checks per chunk).
+        scene: overrides of `DropImpact` fields; solver: overrides of `SolverConfig` fields.
+    """
+
+    re: float = 5.0
+    wi: float = 1.0
+    beta: float = 0.1
+    dx: float = 4e-4
+    t_end: float = 6.0
+    dt: Any = "auto"
+    precision: str = "float32"
+    shifting: bool = True
+    save_every: float = 0.1
+    v_bound_factor: float = 1.5
+    chunk_steps: int = 2000
+    scene: dict = dataclasses.field(default_factory=dict)
+    solver: dict = dataclasses.field(default_factory=dict)
+
+    def drop(self) -> DropImpact:
+        return DropImpact(re=self.re, wi=self.wi, beta=self.beta, dx=self.dx, **self.scene)
+
+    def validate(self) -> None:
+        """Raise ValueError naming the parameter and its valid range."""
+        for name in ("re", "wi", "beta", "dx", "t_end", "save_every", "v_bound_factor"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or not math.isfinite(float(v)):
+                raise ValueError(f"{name} must be a finite number, got {v!r}")
+        unknown = set(self.scene) - set(SCENE_CHOICES)
+        if unknown:
+            raise ValueError(f"unknown scene key(s) {sorted(unknown)}; valid: {sorted(SCENE_CHOICES)}")
+        unknown = set(self.solver) - set(SOLVER_CHOICES)
+        if unknown:
+            raise ValueError(f"unknown solver key(s) {sorted(unknown)}; valid: {sorted(SOLVER_CHOICES)}")
+        self.drop().validate()
+        if not self.t_end > 0:
+            raise ValueError(f"t_end must be > 0 (units of d0/V), got {self.t_end!r}")
+        if not 0 < self.save_every <= self.t_end:
+            raise ValueError(f"save_every must lie in (0, t_end = {self.t_end}], got {self.save_every!r}")
+        if not self.v_bound_factor >= 1:
+            raise ValueError(f"v_bound_factor must be >= 1, got {self.v_bound_factor!r}")
+        if self.precision not in ("float32", "float64"):
+            raise ValueError(f"precision must be float32 or float64, got {self.precision!r}")
+        if isinstance(self.dt, str):
+            if self.dt not in ("auto", "paper"):
+                raise ValueError(f"dt must be 'auto', 'paper' or seconds > 0, got {self.dt!r}")
+        elif not (isinstance(self.dt, (int, float)) and math.isfinite(self.dt) and self.dt > 0):
+            raise ValueError(f"dt must be 'auto', 'paper' or a finite number of seconds > 0, got {self.dt!r}")
+        if "shift_velocity" in self.solver and self.solver["shift_velocity"] not in ("absolute", "relative"):
+            raise ValueError("shift_velocity must be 'absolute' or 'relative'")
+        if "wall_stress" in self.solver and self.solver["wall_stress"] not in ("shepard", "zero"):
+            raise ValueError("wall_stress must be 'shepard' or 'zero'")
+
+
+#: Solver defaults of the drop scene that differ from `SolverConfig`'s.
+DROP_SOLVER_DEFAULTS = {"shift_velocity": "relative"}
+
+
+@dataclasses.dataclass
+class DropResult:
+    options: RunOptions
+    scene: DropImpact
+    T: np.ndarray  # save times in units of d₀/V
+    spread: np.ndarray
+    height: np.ndarray
+    cluster_size: np.ndarray
+    summary: dict
+    fields: dict  # [n_save, n_fluid]
+    monitor: dict
+    dt: float
+    dt_info: dict
+    n_steps: int
+    warnings: list
+    timing: dict
+    solver_config: Any
+    params: dict
+    energies: dict
+
+
+def _dtype(precision: str):
+    import jax
+    import jax.numpy as jnp
+
+    if precision == "float64":
+        if not jax.config.jax_enable_x64:
+            jax.config.update("jax_enable_x64", True)
+        return jnp.float64
+    return jnp.float32
+
+
+def choose_dt(opts: RunOptions, scene: DropImpact, h: float) -> tuple[float, dict]:
+    """Δt bound and a report of the limits (spec §5)."""
+    from .timestep import stable_dt
+
+    eta0 = scene.rho0 * scene.v0 * scene.d0 / scene.re
+    lam = scene.wi * scene.d0 / scene.v0
+    v_bound = opts.v_bound_factor * scene.impact_speed
+    dt_lim, active, limits = stable_dt(
+        h=h, rho0=scene.rho0, c=scene.c, eta0=eta0, beta=scene.beta, lam=lam, g=scene.g,
+        v_bound=v_bound,
+    )
+    info = {"limits": limits, "active_limit": active, "v_bound": v_bound, "policy": str(opts.dt)}
+    if opts.dt == "auto":
+        dt = dt_lim
+    elif opts.dt == "paper":
+        dt = PAPER_DT
+    else:
+        dt = float(opts.dt)
+    exceeded = [k for k, v in limits.items() if dt > v * (1 + 1e-9)]
+    info["exceeded"] = exceeded
+    return dt, info
+
+
+_SIMULATORS: dict = {}
+
+
+def simulator_for(cfg, n):
+    """A cached `Simulator` per (config, N): repeated runs share compiled code."""
+    from .integrator import Simulator
+
+    key = (cfg, n)
+    if key not in _SIMULATORS:
+        _SIMULATORS[key] = Simulator(cfg, n)
+    return _SIMULATORS[key]
+
+
+def run_drop(opts: RunOptions, progress=None) -> DropResult:
+    """Run one drop impact (validated first; see `RunOptions`)."""
+    opts.validate()
+    scene = opts.drop()
+    dtype = _dtype(opts.precision)
+    solver = {**DROP_SOLVER_DEFAULTS, **opts.solver}
+    cfg, st0 = scene.build(dtype, shifting=opts.shifting, **solver)
+    prm = scene.params(dtype)
+    from .timestep import steps_per_interval
+
+    dt_bound, dt_info = choose_dt(opts, scene, cfg.h)
+    interval = opts.save_every * scene.time_scale
+    nsp, dt = steps_per_interval(interval, dt_bound)
+    n_saves = int(round(opts.t_end / opts.save_every))
+    sim = simulator_for(cfg, st0.n)
+    t0 = time.perf_counter()
+    res = sim.simulate(
+        st0, prm, dt=dt, steps_per_save=nsp, n_saves=n_saves,
+        v_bound=dt_info["v_bound"], chunk_saves=max(1, opts.chunk_steps // nsp) if opts.chunk_steps else None,
+        progress=progress,
+    )
+    wall = time.perf_counter() - t0
+    T = res.t / scene.time_scale
+    spread, height, sizes = diagnostics.spread_and_height(
+        res.fields["x"], res.fields["y"], d0=scene.d0, dx=scene.dx, h=cfg.h
+    )
+    summ = diagnostics.summary(T, spread, height, dx=scene.dx, d0=scene.d0)
+    mon = res.monitor
+    summ.update(
+        min_pair_over_dx=float(mon["min_pair"].min() / scene.dx),
+        max_mach=float(mon["vmax"].max() / scene.c),
+        max_density_variation=float(mon["drho"].max()),
+        min_det_A=float(mon["min_det"].min()),
+        elastic_wave_speed_over_c=_ce_over_c(scene),
+    )
+    timing = dict(res.timing, simulate_wall=wall)
+    eta0 = scene.rho0 * scene.v0 * scene.d0 / scene.re
+    lam = scene.wi * scene.d0 / scene.v0
+    en = diagnostics.energies(
+        res.fields, rho0=scene.rho0, dx=scene.dx, g=scene.g, eta_p=(1 - scene.beta) * eta0, lam=lam
+    )
+    warnings = list(res.warnings)
+    if dt_info["exceeded"]:
+        warnings.append(f"dt = {dt:.4g} s exceeds the stability limit(s) {dt_info['exceeded']}")
+    if summ["max_mach"] > 0.1:
+        pass  # already in res.warnings via the in-run monitor
+    dt_info.update(dt=dt, steps_per_save=nsp)
+    return DropResult(
+        options=opts, scene=scene, T=T, spread=spread, height=height, cluster_size=sizes,
+        summary=summ, fields=res.fields, monitor=mon, dt=dt, dt_info=dt_info,
+        n_steps=res.n_steps, warnings=warnings, timing=timing, solver_config=cfg,
+        params={"eta0": eta0, "lam": lam, "eta_s": scene.beta * eta0, "eta_p": (1 - scene.beta) * eta0},
+        energies=en,
+    )
+
+
+def _ce_over_c(scene: DropImpact) -> float:
+    eta0 = scene.rho0 * scene.v0 * scene.d0 / scene.re
+    lam = scene.wi * scene.d0 / scene.v0
+    eta_p = (1 - scene.beta) * eta0
+    if lam <= 0 or eta_p <= 0:
+        return 0.0
+    return math.sqrt(eta_p / (scene.rho0 * lam)) / scene.c

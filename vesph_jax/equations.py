@@ -1,0 +1,565 @@
+"""The SPH equations: wall extrapolation, summation density, free-surface detection, continuity,
+velocity gradient, the momentum equation and the Oldroyd-B stress update.
+
+One rate evaluation at (x^{n+1}, v^{n+½}) is two fused passes over all neighbour pairs plus two
+small passes over the fluid–wall pairs only (physics-spec §2 "cost note"):
+
+* **wall pass a** (`wall_velocity`): Shepard sums Σ_f W_wf, Σ_f v_f W_wf → ghost velocities
+  v_g = 2 v_wall − ṽ_w of the Adami, Hu & Adams (2012) no-slip wall.
+* **pass 1** (`pass_one`): continuity dρ/dt and velocity gradient k (both with v_g for wall
+  neighbours), summation density ρ*, concentration C and ∇C, the kernel-gradient correction
+  matrix L = B⁻¹, the minimum fluid–fluid pair distance. Then ρ^{n+1} and τ^{n+1} are advanced
+  (`integrator.step`), so the force below sees the new density and stress.
+* **wall pass b** (`wall_pressure`): p_w = Σ_f [p_f + ρ_f g·(x_w − x_f)] W_wf / Σ_f W_wf from
+  ρ^{n+1}, and τ_w (Shepard) from τ^{n+1}.
+* between passes: surface candidates and normals (`surface_normals`).
+* **pass 2** (`pass_two`): momentum dv/dt (pressure and polymer stress in the σ/ρ² form of the
+  spec's erratum, solvent viscosity in Morris et al. (1997)'s Laplacian form, optional artificial
+  stress), the Marrone et al. (2010) scan test, the near-surface band, and ∇ρ, ∇τ for the Taylor
+  correction after shifting.
+
+Evaluating the force with the *old* density (a single pass for continuity and momentum) makes the
+leap-frog lag the pressure by a step, which is unconditionally unstable: a hydrostatic layer blew
+up within 0.02 s that way. Hence continuity before momentum.
+
+Pair convention: jax-md `OrderedSparse` lists hold each pair once with i < j. Fluid particles have
+the lower indices and wall–wall pairs are masked out of the list, so in every valid pair **i is a
+fluid particle** and j is fluid or wall. jax-md orders the compacted pairs by their larger index, so
+the fluid–wall pairs form one contiguous run that `wall_window` cuts out with a static size (its
+contiguity and size are checked every step). ∇_i W_ij = W'(r) (x_i − x_j)/r; ∇_j W_ji = −∇_i W_ij.
+Padding pairs (index N) and pairs beyond the support are masked with the double-`where` pattern so
+values and gradients stay finite.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from .config import SolverConfig
+from .kernels import cubic_dw, cubic_w
+from .parameters import FluidParams
+
+
+class Pairs(NamedTuple):
+    """Geometry of the neighbour pairs (shape (P,) each)."""
+
+    i: jnp.ndarray  # first index (fluid for valid pairs), clipped to N-1 for gathers
+    j: jnp.ndarray  # second index, clipped
+    si: jnp.ndarray  # scatter index of i (N for padding: dropped)
+    sj: jnp.ndarray  # scatter index of j
+    valid: jnp.ndarray  # bool: a real pair within the kernel support
+    fj: jnp.ndarray  # bool: j is a fluid particle
+    dx: jnp.ndarray  # x_i − x_j (minimum image in periodic x)
+    dy: jnp.ndarray
+    r: jnp.ndarray  # |x_i − x_j| (1 where not valid)
+    w: jnp.ndarray  # W_ij (0 where not valid)
+    gx: jnp.ndarray  # ∂W_ij/∂x_i (0 where not valid)
+    gy: jnp.ndarray
+    dwr: jnp.ndarray  # W'(r) r = (x_i − x_j)·∇_i W_ij
+
+
+def pair_geometry(x, y, idx, cfg: SolverConfig) -> Pairs:
+    """Pair displacements, kernel values and gradients from a jax-md (2, P) index array."""
+    n = x.shape[0]
+    raw_i, raw_j = idx[0], idx[1]
+    exists = (raw_i < n) & (raw_j < n)
+    i = jnp.minimum(raw_i, n - 1)
+    j = jnp.minimum(raw_j, n - 1)
+    dx = x[i] - x[j]
+    dy = y[i] - y[j]
+    if cfg.periodic_x:
+        lx = cfg.box[0]
+        dx = dx - lx * jnp.round(dx / lx)
+    r2 = dx * dx + dy * dy
+    rc = cfg.r_cut
+    valid = exists & (r2 < rc * rc) & (r2 > 0)
+    r = jnp.sqrt(jnp.where(valid, r2, 1.0))  # double-where: no sqrt(0) in the gradient
+    h = cfg.h
+    w = jnp.where(valid, cubic_w(r, h), 0.0)
+    dw = jnp.where(valid, cubic_dw(r, h), 0.0)
+    f = dw / r
+    return Pairs(
+        i=i,
+        j=j,
+        si=jnp.where(exists, raw_i, n),
+        sj=jnp.where(exists, raw_j, n),
+        valid=valid,
+        fj=j < cfg.n_fluid,
+        dx=dx,
+        dy=dy,
+        r=r,
+        w=w,
+        gx=f * dx,
+        gy=f * dy,
+        dwr=dw * r,
+    )
+
+
+def wall_window(idx, cfg: SolverConfig, n: int, capacity: int):
+    """The fluid–wall pairs of an OrderedSparse list as a (2, capacity) index array.
+
+    Returns (window, ok): `ok` is False when the fluid–wall pairs are not one contiguous run or do
+    not fit the window (then the run stops with an overflow error rather than drop pairs).
+    """
+    nf = cfg.n_fluid
+    sender = idx[1]
+    is_wall_pair = (sender >= nf) & (sender < n)
+    n_wall_pairs = jnp.sum(is_wall_pair)
+    start = jnp.sum((sender < nf) & (idx[0] < n))
+    padded = jnp.concatenate([idx, jnp.full((2, capacity), n, idx.dtype)], axis=1)
+    win = jax.lax.dynamic_slice(padded, (0, start), (2, capacity))
+    in_win = jnp.sum((win[1] >= nf) & (win[1] < n))
+    ok = (n_wall_pairs <= capacity) & (in_win == n_wall_pairs)
+    # entries of the window that are not fluid–wall pairs become padding
+    keep = (win[1] >= nf) & (win[1] < n)
+    win = jnp.where(keep[None, :], win, n)
+    return win, ok
+
+
+def _scatter(n, si, sj, cols_i, cols_j):
+    """Σ over pairs of per-pair columns into per-particle rows: (N, q)."""
+    ci = jnp.stack(cols_i, axis=-1)
+    out = jnp.zeros((n, ci.shape[-1]), ci.dtype)
+    out = out.at[si].add(ci, mode="drop")
+    if cols_j is None:
+        return out
+    cj = jnp.stack(cols_j, axis=-1)
+    return out.at[sj].add(cj, mode="drop")
+
+
+def pressure(rho, prm: FluidParams):
+    """Linear equation of state p = c² (ρ − ρ₀)  [Pa] (spec §1)."""
+    return prm.c * prm.c * (rho - prm.rho0)
+
+
+# --------------------------------------------------------------------------------------------
+# the wall (Adami, Hu & Adams 2012; spec §3)
+# --------------------------------------------------------------------------------------------
+
+
+class WallVelocity(NamedTuple):
+    wsum: jnp.ndarray  # Σ_f W_wf (wall rows; 0 on fluid rows)
+    near: jnp.ndarray  # wall particle with fluid in its support
+    vx: jnp.ndarray  # merged velocity: fluid v, or the ghost velocity v_g on wall rows
+    vy: jnp.ndarray
+
+
+def _near(wsum, cfg, dtype, n):
+    is_wall = jnp.arange(n) >= cfg.n_fluid
+    w0 = cubic_w(jnp.zeros((), dtype), cfg.h)
+    return is_wall & (wsum > 1e-6 * w0)
+
+
+def wall_velocity(wp: Pairs, vx, vy, cfg: SolverConfig) -> WallVelocity:
+    """Ghost velocities v_g = 2 v_wall − Σ_f v_f W_wf / Σ_f W_wf with v_wall = 0 (no-slip).
+
+    Where Σ_f W_wf ≈ 0 (no fluid near), v_g = v_wall, with a double-`where`.
+    """
+    n = vx.shape[0]
+    # wall pairs: i fluid, j wall: sums go to j
+    s = _scatter(n, wp.sj, None, [wp.w, vx[wp.i] * wp.w, vy[wp.i] * wp.w], None)
+    wsum = s[:, 0]
+    near = _near(wsum, cfg, vx.dtype, n)
+    den = jnp.where(near, wsum, 1.0)
+    is_fluid = jnp.arange(n) < cfg.n_fluid
+    gx = -jnp.where(near, s[:, 1] / den, 0.0)
+    gy = -jnp.where(near, s[:, 2] / den, 0.0)
+    return WallVelocity(
+        wsum=wsum, near=near, vx=jnp.where(is_fluid, vx, gx), vy=jnp.where(is_fluid, vy, gy)
+    )
+
+
+class Merged(NamedTuple):
+    """Per-particle fields seen by pass 2: fluid values, or extrapolated wall values."""
+
+    vx: jnp.ndarray
+    vy: jnp.ndarray
+    rho: jnp.ndarray
+    p: jnp.ndarray
+    txx: jnp.ndarray
+    txy: jnp.ndarray
+    tyy: jnp.ndarray
+
+
+def wall_pressure(
+    wp: Pairs, wv: WallVelocity, rho, txx, txy, tyy, prm: FluidParams, cfg: SolverConfig
+) -> Merged:
+    """Wall pressure, density and polymer stress, merged with the fluid fields.
+
+    p_w = Σ_f [p_f + ρ_f g·(x_w − x_f)] W_wf / Σ_f W_wf (wall at rest, a_w = 0),
+    ρ_w = ρ₀ + p_w/c², τ_w = Σ_f τ_f W_wf / Σ_f W_wf (Shepard, spec §3 [choice]) or 0.
+    Where no fluid is near, p_w = 0 and τ_w = 0.
+    """
+    n = rho.shape[0]
+    i = wp.i
+    p = pressure(rho, prm)
+    ghyd = prm.gx * (-wp.dx) + prm.gy * (-wp.dy)  # g·(x_w − x_f), x_w = x_j, x_f = x_i
+    cols = [(p[i] + rho[i] * ghyd) * wp.w]
+    if cfg.wall_stress == "shepard":
+        cols += [txx[i] * wp.w, txy[i] * wp.w, tyy[i] * wp.w]
+    s = _scatter(n, wp.sj, None, cols, None)
+    den = jnp.where(wv.near, wv.wsum, 1.0)
+
+    def shep(col):
+        return jnp.where(wv.near, col / den, 0.0)
+
+    p_w = shep(s[:, 0])
+    is_fluid = jnp.arange(n) < cfg.n_fluid
+    if cfg.wall_stress == "shepard":
+        twxx, twxy, twyy = shep(s[:, 1]), shep(s[:, 2]), shep(s[:, 3])
+    else:
+        twxx = twxy = twyy = jnp.zeros_like(p_w)
+    return Merged(
+        vx=wv.vx,
+        vy=wv.vy,
+        rho=jnp.where(is_fluid, rho, prm.rho0 + p_w / (prm.c * prm.c)),
+        p=jnp.where(is_fluid, p, p_w),
+        txx=jnp.where(is_fluid, txx, twxx),
+        txy=jnp.where(is_fluid, txy, twxy),
+        tyy=jnp.where(is_fluid, tyy, twyy),
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# pass 1
+# --------------------------------------------------------------------------------------------
+
+
+class PassOne(NamedTuple):
+    drho: jnp.ndarray  # dρ/dt [kg/m³/s] (fluid rows)
+    kxx: jnp.ndarray  # k^{αβ} = ∂v^α/∂x^β [1/s]
+    kxy: jnp.ndarray
+    kyx: jnp.ndarray
+    kyy: jnp.ndarray
+    rho_star: jnp.ndarray  # Σ_j m_j W_ij incl. self [kg/m³]
+    conc: jnp.ndarray  # C_i = Σ_j V_j W_ij incl. self
+    gcx: jnp.ndarray  # ∇C_i [1/m]
+    gcy: jnp.ndarray
+    lxx: jnp.ndarray  # L_i = Σ_j V_j (x_j − x_i) ⊗ ∇_i W_ij = B_i⁻¹
+    lxy: jnp.ndarray
+    lyx: jnp.ndarray
+    lyy: jnp.ndarray
+    min_pair: jnp.ndarray  # min fluid–fluid pair distance [m] (0-d)
+
+
+def pass_one(
+    pr: Pairs, vx, vy, rho, prm: FluidParams, cfg: SolverConfig, *, detection: bool
+) -> PassOne:
+    """Continuity, velocity gradient and the kernel sums of detection and shifting.
+
+    dρ_i/dt = Σ_j m_j (v_i − v_j)·∇_i W_ij;  k_i = Σ_j V_j (v_j − v_i) ⊗ ∇_i W_ij (spec §2), with
+    the ghost velocity for a wall j (spec §3) and V_j = m/ρ_j (V_w = m/ρ₀ for the wall: its
+    density is only known after this pass). `vx, vy` are the merged velocities.
+    """
+    n = vx.shape[0]
+    nf = cfg.n_fluid
+    is_fluid = jnp.arange(n) < nf
+    m = prm.rho0 * cfg.area
+    vol = jnp.where(is_fluid, m / rho, cfg.area)  # V_w = Δx² (spec §3)
+    i, j, w, gx, gy, dx, dy = pr.i, pr.j, pr.w, pr.gx, pr.gy, pr.dx, pr.dy
+    vi, vj = vol[i], vol[j]
+    dvx = vx[i] - vx[j]
+    dvy = vy[i] - vy[j]
+    cont = m * (dvx * gx + dvy * gy)
+    kxx_, kxy_, kyx_, kyy_ = -dvx * gx, -dvx * gy, -dvy * gx, -dvy * gy
+    cols_i = [cont, vj * kxx_, vj * kxy_, vj * kyx_, vj * kyy_]
+    cols_j = [cont, vi * kxx_, vi * kxy_, vi * kyx_, vi * kyy_]
+    if detection:
+        # (x_j − x_i) = −(dx, dy) on the i side; on the j side ∇_j W = −∇_i W and
+        # (x_i − x_j) = (dx, dy), which gives the same sign for L.
+        cols_i += [m * w, vj * w, vj * gx, vj * gy,
+                   -vj * dx * gx, -vj * dx * gy, -vj * dy * gx, -vj * dy * gy]
+        cols_j += [m * w, vi * w, -vi * gx, -vi * gy,
+                   -vi * dx * gx, -vi * dx * gy, -vi * dy * gx, -vi * dy * gy]
+    s = _scatter(n, pr.si, pr.sj, cols_i, cols_j)
+    big = jnp.asarray(jnp.finfo(vx.dtype).max, vx.dtype)
+    min_pair = jnp.min(jnp.where(pr.valid & pr.fj, pr.r, big))
+    if detection:
+        w0 = cubic_w(jnp.zeros((), vx.dtype), cfg.h)
+        extra = dict(
+            rho_star=s[:, 5] + m * w0,
+            conc=s[:, 6] + vol * w0,
+            gcx=s[:, 7], gcy=s[:, 8], lxx=s[:, 9], lxy=s[:, 10], lyx=s[:, 11], lyy=s[:, 12],
+        )
+    else:
+        z = jnp.zeros((n,), vx.dtype)
+        extra = dict(rho_star=z, conc=z, gcx=z, gcy=z, lxx=z, lxy=z, lyx=z, lyy=z)
+    return PassOne(
+        drho=s[:, 0], kxx=s[:, 1], kxy=s[:, 2], kyx=s[:, 3], kyy=s[:, 4],
+        min_pair=min_pair, **extra,
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# free-surface normals (between the passes)
+# --------------------------------------------------------------------------------------------
+
+
+class Normals(NamedTuple):
+    candidate: jnp.ndarray  # ρ* < threshold ρ₀
+    singular: jnp.ndarray  # candidate with min eig(B⁻¹) ≤ 0.2 → surface
+    scan: jnp.ndarray  # candidate that needs the scan test
+    nx: jnp.ndarray  # unit outward normal (0 where undefined)
+    ny: jnp.ndarray
+
+
+def surface_normals(p1: PassOne, prm: FluidParams, cfg: SolverConfig, n: int) -> Normals:
+    """Marrone et al. (2010) normals ν_i = −B_i ∇C_i and the first stages of detection (spec §4)."""
+    is_fluid = jnp.arange(n) < cfg.n_fluid
+    lxx, lxy, lyx, lyy = p1.lxx, p1.lxy, p1.lyx, p1.lyy
+    tr = 0.5 * (lxx + lyy)
+    det = lxx * lyy - lxy * lyx
+    disc = tr * tr - det
+    pos = disc > 0
+    lam_min = tr - jnp.sqrt(jnp.where(pos, disc, 1.0)) * pos
+    singular = lam_min <= 0.2
+    det_safe = jnp.where(singular, 1.0, det)
+    bxx, bxy, byx, byy = lyy / det_safe, -lxy / det_safe, -lyx / det_safe, lxx / det_safe
+    nux = -(bxx * p1.gcx + bxy * p1.gcy)
+    nuy = -(byx * p1.gcx + byy * p1.gcy)
+    # where B is singular the uncorrected −∇C still gives a usable direction
+    nux = jnp.where(singular, -p1.gcx, nux)
+    nuy = jnp.where(singular, -p1.gcy, nuy)
+    nn2 = nux * nux + nuy * nuy
+    has_dir = nn2 > 0
+    nn = jnp.sqrt(jnp.where(has_dir, nn2, 1.0))
+    nx = jnp.where(has_dir, nux / nn, 0.0)
+    ny = jnp.where(has_dir, nuy / nn, 0.0)
+    candidate = is_fluid & (p1.rho_star < cfg.surface_threshold * prm.rho0)
+    tiny = (~singular) & (nn * cfg.h < 0.05)
+    scan = candidate & (~singular) & (~tiny) & has_dir
+    return Normals(candidate=candidate, singular=candidate & singular, scan=scan, nx=nx, ny=ny)
+
+
+def artificial_stress_tensor(mg: Merged, prm: FluidParams, cfg: SolverConfig):
+    """Monaghan (2000)/Gray et al. (2001) artificial stress R_i (spec §9), shape (N,) ×3.
+
+    σ = −pI + τ is diagonalised, R'_k = −ε σ'_k/ρ² where σ'_k > 0 (tension), else 0.
+    """
+    sxx = -mg.p + mg.txx
+    sxy = mg.txy
+    syy = -mg.p + mg.tyy
+    half_tr = 0.5 * (sxx + syy)
+    dif = 0.5 * (sxx - syy)
+    rad2 = dif * dif + sxy * sxy
+    has = rad2 > 0
+    rad = jnp.sqrt(jnp.where(has, rad2, 1.0)) * has
+    s1 = half_tr + rad
+    s2 = half_tr - rad
+    theta = 0.5 * jnp.arctan2(jnp.where(has, sxy, 0.0), jnp.where(has, dif, 1.0))
+    c, s = jnp.cos(theta), jnp.sin(theta)
+    rho2 = mg.rho * mg.rho
+    r1 = jnp.where(s1 > 0, -cfg.art_eps * s1 / rho2, 0.0)
+    r2 = jnp.where(s2 > 0, -cfg.art_eps * s2 / rho2, 0.0)
+    rxx = r1 * c * c + r2 * s * s
+    ryy = r1 * s * s + r2 * c * c
+    rxy = (r1 - r2) * c * s
+    return rxx, rxy, ryy
+
+
+# --------------------------------------------------------------------------------------------
+# pass 2
+# --------------------------------------------------------------------------------------------
+
+
+class PassTwo(NamedTuple):
+    ax: jnp.ndarray  # dv/dt [m/s²] (including gravity)
+    ay: jnp.ndarray
+    occupied: jnp.ndarray  # scan test found a neighbour in the normal's sector
+    band: jnp.ndarray  # a previous-step surface particle is within 2h
+    grho_x: jnp.ndarray  # ∇ρ (Taylor correction)
+    grho_y: jnp.ndarray
+    gt: tuple  # ∇τ: (dtxx/dx, dtxx/dy, dtxy/dx, dtxy/dy, dtyy/dx, dtyy/dy)
+
+
+def pass_two(
+    pr: Pairs,
+    mg: Merged,
+    nrm: Normals | None,
+    surface_prev,
+    mu,
+    prm: FluidParams,
+    cfg: SolverConfig,
+    *,
+    need_gradients: bool,
+) -> PassTwo:
+    """The momentum equation (spec §2) and the surface scan test.
+
+    dv_i/dt = Σ_j m_j (σ_i/ρ_i² + σ_j/ρ_j²)·∇_i W_ij
+              + Σ_j m_j (μ_i+μ_j)/(ρ_iρ_j) (x_ij·∇_i W_ij)/(r_ij² + 0.01h²) v_ij + g,
+    σ = −pI + τ_p; the second sum is Morris et al. (1997)'s Laplacian solvent viscosity with μ the
+    viscosity of that term [Pa·s] (η_s, plus η_p in the exact Newtonian limit λ₁ = 0).
+    """
+    n = mg.rho.shape[0]
+    i, j = pr.i, pr.j
+    m = prm.rho0 * cfg.area
+    vol = m / mg.rho
+    gx, gy = pr.gx, pr.gy
+    dvx = mg.vx[i] - mg.vx[j]  # v_i − v_j (ghost velocity for a wall j)
+    dvy = mg.vy[i] - mg.vy[j]
+    vi, vj = vol[i], vol[j]
+    rho2 = mg.rho * mg.rho
+    sxx = (-mg.p + mg.txx) / rho2
+    sxy = mg.txy / rho2
+    syy = (-mg.p + mg.tyy) / rho2
+    axx = sxx[i] + sxx[j]
+    axy = sxy[i] + sxy[j]
+    ayy = syy[i] + syy[j]
+    if cfg.artificial_stress:
+        rxx, rxy, ryy = artificial_stress_tensor(mg, prm, cfg)
+        wdx = cubic_w(jnp.asarray(cfg.dx, pr.w.dtype), cfg.h)
+        fn = (pr.w / wdx) ** cfg.art_n
+        axx = axx + fn * (rxx[i] + rxx[j])
+        axy = axy + fn * (rxy[i] + rxy[j])
+        ayy = ayy + fn * (ryy[i] + ryy[j])
+    fx = axx * gx + axy * gy
+    fy = axy * gx + ayy * gy
+    visc = (2.0 * mu) * pr.dwr / (mg.rho[i] * mg.rho[j] * (pr.r * pr.r + 0.01 * cfg.h * cfg.h))
+    fx = m * (fx + visc * dvx)
+    fy = m * (fy + visc * dvy)
+    cols_i = [fx, fy]
+    cols_j = [-fx, -fy]
+    if nrm is not None:
+        # Marrone et al. (2010) scan test, T = x + h n; x_j − x_i = −d, x_i − x_j = d
+        h = cfg.h
+        rt2h = jnp.sqrt(2.0) * h
+
+        def occupied(ddx, ddy, nx, ny, scan):
+            tx = ddx - h * nx  # (x_other − T)
+            ty = ddy - h * ny
+            far = pr.r >= rt2h
+            dist2 = tx * tx + ty * ty
+            near_ok = jnp.abs(nx * tx + ny * ty) + jnp.abs(-ny * tx + nx * ty) < h
+            hit = jnp.where(far, dist2 < h * h, near_ok)
+            return (hit & scan & pr.valid).astype(pr.w.dtype)
+
+        occ_i = occupied(-pr.dx, -pr.dy, nrm.nx[i], nrm.ny[i], nrm.scan[i])
+        occ_j = occupied(pr.dx, pr.dy, nrm.nx[j], nrm.ny[j], nrm.scan[j])
+        vv = pr.valid.astype(pr.w.dtype)
+        cols_i += [occ_i, surface_prev[j] * vv]
+        cols_j += [occ_j, surface_prev[i] * vv]
+    if need_gradients:
+        for a in (mg.rho, mg.txx, mg.txy, mg.tyy):
+            d = a[j] - a[i]
+            cols_i += [vj * d * gx, vj * d * gy]
+            cols_j += [vi * d * gx, vi * d * gy]
+    s = _scatter(n, pr.si, pr.sj, cols_i, cols_j)
+    c = 2
+    if nrm is not None:
+        occ = s[:, 2] > 0
+        band = s[:, 3] > 0
+        c = 4
+    else:
+        occ = band = jnp.zeros((n,), bool)
+    if need_gradients:
+        grx, gry = s[:, c], s[:, c + 1]
+        gt = tuple(s[:, c + 2 + q] for q in range(6))
+    else:
+        grx = gry = jnp.zeros((n,), s.dtype)
+        gt = (grx,) * 6
+    return PassTwo(
+        ax=s[:, 0] + prm.gx,
+        ay=s[:, 1] + prm.gy,
+        occupied=occ,
+        band=band,
+        grho_x=grx,
+        grho_y=gry,
+        gt=gt,
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# Oldroyd-B constitutive update
+# --------------------------------------------------------------------------------------------
+
+
+def newtonian_limit(prm: FluidParams):
+    """True where λ₁ = 0: the polymer viscosity then joins the Laplacian viscous term."""
+    return prm.lam <= 0
+
+
+def laplacian_viscosity(prm: FluidParams):
+    """Viscosity of the Morris (1997) term: η_s, or η₀ in the exact Newtonian limit λ₁ = 0."""
+    return jnp.where(newtonian_limit(prm), prm.eta0, prm.eta_s)
+
+
+def oldroyd_b_update(txx, txy, tyy, kxx, kxy, kyx, kyy, dt, prm: FluidParams):
+    """Exponential-Euler step of the upper-convected Oldroyd-B law (spec §2 [choice]).
+
+    τⁿ⁺¹ = e^{−Δt/λ₁} τⁿ − expm1(−Δt/λ₁) [η_p (k + kᵀ) + λ₁ (k τⁿ + τⁿ kᵀ)],
+    exact for the relaxation. At λ₁ = 0 the polymer stress is 0 and its viscosity acts through
+    the Laplacian term (`laplacian_viscosity`), so a Wi = 0 run is a Newtonian η₀ run; 1/λ₁ is
+    never evaluated unguarded.
+    """
+    newt = newtonian_limit(prm)
+    lam = jnp.where(newt, 1.0, prm.lam)
+    decay = jnp.exp(-dt / lam)
+    frac = -jnp.expm1(-dt / lam)
+    # k τ
+    ktxx = kxx * txx + kxy * txy
+    ktxy = kxx * txy + kxy * tyy
+    ktyx = kyx * txx + kyy * txy
+    ktyy = kyx * txy + kyy * tyy
+    eta_p = prm.eta_p
+    src_xx = eta_p * 2.0 * kxx + lam * 2.0 * ktxx
+    src_xy = eta_p * (kxy + kyx) + lam * (ktxy + ktyx)
+    src_yy = eta_p * 2.0 * kyy + lam * 2.0 * ktyy
+    nxx = decay * txx + frac * src_xx
+    nxy = decay * txy + frac * src_xy
+    nyy = decay * tyy + frac * src_yy
+    zero = jnp.zeros_like(txx)
+    return (
+        jnp.where(newt, zero, nxx),
+        jnp.where(newt, zero, nxy),
+        jnp.where(newt, zero, nyy),
+    )
+
+
+def conformation_det(txx, txy, tyy, prm: FluidParams):
+    """det A and min eig A of the conformation A = I + (λ₁/η_p) τ_p (1 where A is undefined)."""
+    ok = (prm.eta_p > 0) & (prm.lam > 0)
+    c = jnp.where(ok, prm.lam / jnp.where(ok, prm.eta_p, 1.0), 0.0)
+    axx = 1.0 + c * txx
+    ayy = 1.0 + c * tyy
+    axy = c * txy
+    det = axx * ayy - axy * axy
+    half = 0.5 * (axx + ayy)
+    dif = 0.5 * (axx - ayy)
+    rad2 = dif * dif + axy * axy
+    has = rad2 > 0
+    rad = jnp.sqrt(jnp.where(has, rad2, 1.0)) * has
+    return det, half - rad
+
+
+def elastic_energy_density(txx, txy, tyy, prm: FluidParams):
+    """(η_p / 2λ₁)(tr A − 2 − ln det A) [J/m³] (spec §6), 0 where A is undefined."""
+    ok = (prm.eta_p > 0) & (prm.lam > 0)
+    det, _ = conformation_det(txx, txy, tyy, prm)
+    c = jnp.where(ok, prm.lam / jnp.where(ok, prm.eta_p, 1.0), 0.0)
+    tr = 2.0 + c * (txx + tyy)
+    good = ok & (det > 0)
+    val = (tr - 2.0 - jnp.log(jnp.where(good, det, 1.0))) * jnp.where(
+        ok, prm.eta_p / (2.0 * jnp.where(ok, prm.lam, 1.0)), 0.0
+    )
+    return jnp.where(good, val, 0.0)
+
+
+__all__ = [
+    "Pairs",
+    "pair_geometry",
+    "pass_one",
+    "wall_window",
+    "wall_velocity",
+    "wall_pressure",
+    "surface_normals",
+    "pass_two",
+    "oldroyd_b_update",
+    "laplacian_viscosity",
+    "conformation_det",
+    "elastic_energy_density",
+    "pressure",
+]
+

@@ -1,0 +1,608 @@
+"""Time integration: the kick-drift-kick step, save intervals, chunked rollouts.
+
+The step (a leap-frog of the kick-drift-kick family with one rate evaluation per step):
+
+1. kick   v^{n+½} = vⁿ + ½Δt aⁿ                       (aⁿ stored from the previous evaluation)
+2. drift  x^{n+1} = xⁿ + Δt v^{n+½}                    (fluid only; periodic wrap)
+3. pass 1 at (x^{n+1}, v^{n+½}): dρ/dt and k; then ρ^{n+1} = ρⁿ + Δt dρ/dt and
+   τ^{n+1} = exponential-Euler(τⁿ, k, Δt)  (continuity and constitutive law advanced here)
+4. pass 2 at (x^{n+1}, v^{n+½}, ρ^{n+1}, τ^{n+1}): a^{n+1}
+5. kick   v^{n+1} = v^{n+½} + ½Δt a^{n+1}
+6. particle shifting δr with Taylor correction of v, ρ, τ (spec §4), using ∇C and normals of this
+   step's pass 1 and surface flags of this step's pass 2; the near-surface band uses the previous
+   step's surface flags (lagged by one step, [choice]).
+
+(x, ρ, τ) play the role of positions, drifted with v^{n+½}; the force sees all three at n+1, as in
+velocity Verlet (second order for forces that depend on them; the velocity-dependent viscous and
+continuity terms use v^{n+½}).
+
+Failures are detected every step and carried out as bits of an error code with the step at which
+they first occurred: non-finite values, det A ≤ 0, neighbour-list overflow, a particle leaving the
+box. `simulate` checks after every chunk, reallocates and redoes the chunk on overflow, and raises
+`SimulationError` naming the cause, the step and the time otherwise.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import equations as eq
+from .config import SolverConfig
+from .neighbours import did_overflow, list_positions, neighbour_fns
+from .parameters import FluidParams
+from .state import ParticleState
+
+ERR_NONFINITE = 1
+ERR_CONFORMATION = 2
+ERR_OVERFLOW = 4
+ERR_LEFT_BOX = 8
+WARN_SPEED = 1
+WARN_MACH = 2
+
+ERROR_NAMES = {
+    ERR_NONFINITE: "non-finite values (NaN or inf) in the particle state",
+    ERR_CONFORMATION: "loss of positive-definiteness of the conformation tensor (det A <= 0)",
+    ERR_OVERFLOW: "neighbour-list overflow (pairs would be dropped)",
+    ERR_LEFT_BOX: "a particle left the neighbour-search box",
+}
+
+
+class SimulationError(RuntimeError):
+    """A detected failure of a run: `cause`, `step` and `time` name what, when and where."""
+
+    def __init__(self, code: int, step: int, t: float, extra: str = ""):
+        causes = [name for bit, name in ERROR_NAMES.items() if code & bit]
+        self.code = int(code)
+        self.step = int(step)
+        self.time = float(t)
+        self.cause = "; ".join(causes)
+        msg = f"simulation failed at step {self.step} (t = {self.time:.6g} s): {self.cause}"
+        super().__init__(msg + (f" {extra}" if extra else ""))
+
+
+class Monitor(NamedTuple):
+    """Per save interval: extremes over its steps, plus the sticky error state."""
+
+    vmax: jnp.ndarray  # max fluid speed [m/s]
+    drho: jnp.ndarray  # max |ρ/ρ₀ − 1|
+    min_pair: jnp.ndarray  # min fluid–fluid pair distance [m]
+    min_det: jnp.ndarray  # min det A
+    min_eig: jnp.ndarray  # min eigenvalue of A
+    n_rebuild: jnp.ndarray  # neighbour rebuilds in the interval
+    err: jnp.ndarray  # error bits (sticky)
+    err_step: jnp.ndarray  # step of the first error (−1: none)
+    warn: jnp.ndarray  # warning bits (sticky)
+
+
+def _fresh_monitor(dtype, err, err_step, warn) -> Monitor:
+    big = jnp.asarray(jnp.finfo(dtype).max, dtype)
+    return Monitor(
+        vmax=jnp.zeros((), dtype),
+        drho=jnp.zeros((), dtype),
+        min_pair=big,
+        min_det=big,
+        min_eig=big,
+        n_rebuild=jnp.zeros((), jnp.int32),
+        err=err,
+        err_step=err_step,
+        warn=warn,
+    )
+
+
+def initial_monitor(dtype) -> Monitor:
+    return _fresh_monitor(
+        dtype, jnp.zeros((), jnp.int32), jnp.full((), -1, jnp.int32), jnp.zeros((), jnp.int32)
+    )
+
+
+class Rates(NamedTuple):
+    p1: eq.PassOne
+    mg: eq.Merged
+    nrm: eq.Normals | None
+    p2: eq.PassTwo
+    surface: jnp.ndarray
+    pairs: eq.Pairs
+    rho: jnp.ndarray  # ρ^{n+1}
+    tau: tuple  # τ^{n+1}
+    window_ok: jnp.ndarray  # the fluid–wall pairs fitted their window
+
+
+def evaluate(st: ParticleState, idx, prm: FluidParams, cfg: SolverConfig, dt) -> Rates:
+    """Rates at the state's positions and (half-step) velocities; ρ and τ advanced by `dt`
+    before the force is evaluated (see `equations` for the passes)."""
+    n = st.x.shape[0]
+    fluid = jnp.arange(n) < cfg.n_fluid
+    pr = eq.pair_geometry(st.x, st.y, idx, cfg)
+    win, ok = eq.wall_window(idx, cfg, n, cfg.wall_pair_capacity)
+    wp = eq.pair_geometry(st.x, st.y, win, cfg)
+    wv = eq.wall_velocity(wp, st.vx, st.vy, cfg)
+    detection = cfg.free_surface or cfg.shifting
+    p1 = eq.pass_one(pr, wv.vx, wv.vy, st.rho, prm, cfg, detection=detection)
+    rho = jnp.where(fluid, st.rho + dt * p1.drho, prm.rho0)
+    txx, txy, tyy = eq.oldroyd_b_update(
+        st.txx, st.txy, st.tyy, p1.kxx, p1.kxy, p1.kyx, p1.kyy, dt, prm
+    )
+    zero = jnp.zeros_like(txx)
+    txx, txy, tyy = (jnp.where(fluid, a, zero) for a in (txx, txy, tyy))
+    mg = eq.wall_pressure(wp, wv, rho, txx, txy, tyy, prm, cfg)
+    nrm = eq.surface_normals(p1, prm, cfg, n) if cfg.free_surface else None
+    mu = eq.laplacian_viscosity(prm)
+    p2 = eq.pass_two(pr, mg, nrm, st.surface, mu, prm, cfg, need_gradients=cfg.shifting)
+    if nrm is not None:
+        surface = nrm.candidate & (nrm.singular | (nrm.scan & ~p2.occupied))
+    else:
+        surface = jnp.zeros((n,), bool)
+    return Rates(p1, mg, nrm, p2, surface, pr, rho, (txx, txy, tyy), ok)
+
+
+def _safe_norm(ax, ay):
+    s2 = ax * ax + ay * ay
+    pos = s2 > 0
+    return jnp.where(pos, jnp.sqrt(jnp.where(pos, s2, 1.0)), 0.0)
+
+
+def shift(st: ParticleState, rates: Rates, prm: FluidParams, cfg: SolverConfig, dt, fluid):
+    """Particle shifting (Lind et al. 2012) with free-surface treatment and Taylor correction.
+
+    δr = −A h |v| Δt ∇C (interior), −A h |v| Δt (I − n⊗n) ∇C at the surface and in the band,
+    |δr| ≤ shift_cap Δx; then φ ← φ + δr·∇φ for v, ρ, τ (spec §4). ∇C and n are this step's
+    (pass 1 at x^{n+1}); |v| is |v^{n+1}| or |v^{n+1} − v̄| (`shift_velocity`).
+    """
+    p1, p2 = rates.p1, rates.p2
+    vx, vy = st.vx, st.vy
+    if cfg.shift_velocity == "relative":
+        nf = cfg.n_fluid
+        mvx = jnp.sum(jnp.where(fluid, vx, 0.0)) / nf
+        mvy = jnp.sum(jnp.where(fluid, vy, 0.0)) / nf
+        speed = _safe_norm(vx - mvx, vy - mvy)
+    else:
+        speed = _safe_norm(vx, vy)
+    coef = prm.shift_a * cfg.h * speed * dt
+    dxs = -coef * p1.gcx
+    dys = -coef * p1.gcy
+    if rates.nrm is not None:
+        tang = rates.surface
+        if cfg.shift_band:
+            tang = tang | p2.band
+        nx, ny = rates.nrm.nx, rates.nrm.ny
+        dn = dxs * nx + dys * ny
+        dxs = jnp.where(tang, dxs - dn * nx, dxs)
+        dys = jnp.where(tang, dys - dn * ny, dys)
+    mag = _safe_norm(dxs, dys)
+    cap = cfg.shift_cap * cfg.dx
+    scale = jnp.where(mag > cap, cap / jnp.where(mag > cap, mag, 1.0), 1.0)
+    dxs = jnp.where(fluid, dxs * scale, 0.0)
+    dys = jnp.where(fluid, dys * scale, 0.0)
+    gt = p2.gt
+    return dataclasses.replace(
+        st,
+        x=st.x + dxs,
+        y=st.y + dys,
+        vx=vx + p1.kxx * dxs + p1.kxy * dys,
+        vy=vy + p1.kyx * dxs + p1.kyy * dys,
+        rho=st.rho + p2.grho_x * dxs + p2.grho_y * dys,
+        txx=st.txx + gt[0] * dxs + gt[1] * dys,
+        txy=st.txy + gt[2] * dxs + gt[3] * dys,
+        tyy=st.tyy + gt[4] * dxs + gt[5] * dys,
+    )
+
+
+def _wrap(st: ParticleState, cfg: SolverConfig) -> ParticleState:
+    if not cfg.periodic_x:
+        return st
+    x = cfg.origin[0] + jnp.mod(st.x - cfg.origin[0], cfg.box[0])
+    return dataclasses.replace(st, x=x)
+
+
+def initialise(st: ParticleState, nbrs, prm: FluidParams, cfg: SolverConfig) -> ParticleState:
+    """Fill the stored acceleration and surface flags of a fresh state (one evaluation, Δt = 0)."""
+    fluid = jnp.arange(st.n) < cfg.n_fluid
+    rates = evaluate(st, nbrs.idx, prm, cfg, jnp.zeros((), st.x.dtype))
+    return dataclasses.replace(
+        st,
+        ax=jnp.where(fluid, rates.p2.ax, 0.0),
+        ay=jnp.where(fluid, rates.p2.ay, 0.0),
+        surface=rates.surface.astype(st.x.dtype),
+    )
+
+
+def step(st: ParticleState, nbrs, prm: FluidParams, cfg: SolverConfig, dt):
+    """One kick-drift-kick step (see module docstring). Returns (state, nbrs, rates, rebuilt)."""
+    fluid = jnp.arange(st.n) < cfg.n_fluid
+    hdt = 0.5 * dt
+    vxh = jnp.where(fluid, st.vx + hdt * st.ax, 0.0)
+    vyh = jnp.where(fluid, st.vy + hdt * st.ay, 0.0)
+    s = dataclasses.replace(st, x=st.x + dt * vxh, y=st.y + dt * vyh, vx=vxh, vy=vyh)
+    s = _wrap(s, cfg)
+    old_ref = nbrs.reference_position
+    nbrs = nbrs.update(list_positions(s.x, s.y, cfg))
+    rebuilt = jnp.any(nbrs.reference_position != old_ref)
+    rates = evaluate(s, nbrs.idx, prm, cfg, dt)
+    p2 = rates.p2
+    txx, txy, tyy = rates.tau
+    s = dataclasses.replace(
+        s,
+        rho=rates.rho,
+        txx=txx,
+        txy=txy,
+        tyy=tyy,
+        vx=jnp.where(fluid, vxh + hdt * p2.ax, 0.0),
+        vy=jnp.where(fluid, vyh + hdt * p2.ay, 0.0),
+        ax=jnp.where(fluid, p2.ax, 0.0),
+        ay=jnp.where(fluid, p2.ay, 0.0),
+        surface=rates.surface.astype(s.x.dtype),
+        t=st.t + dt,
+        step=st.step + 1,
+    )
+    if cfg.shifting:
+        s = shift(s, rates, prm, cfg, dt, fluid)
+        s = _wrap(s, cfg)
+    return s, nbrs, rates, rebuilt
+
+
+def _checks(s: ParticleState, nbrs, rates: Rates, prm, cfg: SolverConfig, v_bound, mon: Monitor):
+    """Update the monitor with this step's extremes and failure bits."""
+    fluid = jnp.arange(s.n) < cfg.n_fluid
+    dt_ = s.x.dtype
+    speed2 = jnp.where(fluid, s.vx * s.vx + s.vy * s.vy, 0.0)
+    vmax = jnp.sqrt(jnp.max(speed2))
+    drho = jnp.max(jnp.where(fluid, jnp.abs(s.rho / prm.rho0 - 1.0), 0.0))
+    det, eig = eq.conformation_det(s.txx, s.txy, s.tyy, prm)
+    big = jnp.asarray(jnp.finfo(dt_).max, dt_)
+    min_det = jnp.min(jnp.where(fluid, det, big))
+    min_eig = jnp.min(jnp.where(fluid, eig, big))
+    total = (
+        jnp.sum(s.x) + jnp.sum(s.y) + jnp.sum(s.vx) + jnp.sum(s.vy) + jnp.sum(s.rho)
+        + jnp.sum(s.txx) + jnp.sum(s.txy) + jnp.sum(s.tyy)
+    )
+    code = jnp.where(jnp.isfinite(total), 0, ERR_NONFINITE)
+    code = code | jnp.where(min_det > 0, 0, ERR_CONFORMATION)
+    code = code | jnp.where(did_overflow(nbrs) | ~rates.window_ok, ERR_OVERFLOW, 0)
+    if cfg.check_box:
+        px = s.x - cfg.origin[0]
+        py = s.y - cfg.origin[1]
+        inside = (py >= 0) & (py < cfg.box[1])
+        if not cfg.periodic_x:
+            inside = inside & (px >= 0) & (px < cfg.box[0])
+        code = code | jnp.where(jnp.all(inside | ~fluid), 0, ERR_LEFT_BOX)
+    code = code.astype(jnp.int32)
+    warn = jnp.where(vmax > v_bound, WARN_SPEED, 0)
+    warn = warn | jnp.where(vmax > 0.1 * prm.c, WARN_MACH, 0)
+    first = (mon.err == 0) & (code != 0)
+    return Monitor(
+        vmax=jnp.maximum(mon.vmax, vmax),
+        drho=jnp.maximum(mon.drho, drho),
+        min_pair=jnp.minimum(mon.min_pair, rates.p1.min_pair),
+        min_det=jnp.minimum(mon.min_det, min_det),
+        min_eig=jnp.minimum(mon.min_eig, min_eig),
+        n_rebuild=mon.n_rebuild,
+        err=mon.err | code,
+        err_step=jnp.where(first, s.step, mon.err_step),
+        warn=(mon.warn | warn).astype(jnp.int32),
+    )
+
+
+#: Fields saved at every save time (fluid particles only).
+SAVED_FIELDS = ("x", "y", "vx", "vy", "rho", "txx", "txy", "tyy", "surface")
+
+
+def save_interval(
+    st: ParticleState,
+    nbrs,
+    mon: Monitor,
+    prm: FluidParams,
+    cfg: SolverConfig,
+    dt,
+    v_bound,
+    n_steps,
+    *,
+    static_steps: bool,
+    checkpoint: bool = False,
+):
+    """Advance `n_steps` steps; return the new carry and the snapshot at the interval's end.
+
+    With `static_steps` the steps are a `lax.scan` (reverse-differentiable); otherwise a
+    `fori_loop` with a traced trip count (so a new Δt never recompiles a forward run).
+    """
+    mon = _fresh_monitor(st.x.dtype, mon.err, mon.err_step, mon.warn)
+
+    def body(carry):
+        s, nb, m = carry
+        s, nb, rates, rebuilt = step(s, nb, prm, cfg, dt)
+        m = _checks(s, nb, rates, prm, cfg, v_bound, m)
+        m = m._replace(n_rebuild=m.n_rebuild + rebuilt.astype(jnp.int32))
+        return s, nb, m
+
+    if checkpoint:
+        body = jax.checkpoint(body)
+    carry = (st, nbrs, mon)
+    if static_steps:
+        carry, _ = jax.lax.scan(lambda c, _: (body(c), None), carry, None, length=n_steps)
+    else:
+        carry = jax.lax.fori_loop(0, n_steps, lambda _, c: body(c), carry)
+    st, nbrs, mon = carry
+    nf = cfg.n_fluid
+    snap = {k: getattr(st, k)[:nf] for k in SAVED_FIELDS}
+    snap["t"] = st.t
+    return st, nbrs, mon, snap
+
+
+def rollout(
+    st: ParticleState,
+    nbrs,
+    prm: FluidParams,
+    cfg: SolverConfig,
+    dt,
+    *,
+    steps_per_save: int,
+    n_saves: int,
+    v_bound,
+    checkpoint: bool = True,
+):
+    """Pure, differentiable and vmappable rollout: `n_saves` intervals of `steps_per_save` steps.
+
+    The neighbour list cannot be reallocated inside a trace: size it with a forward run first
+    (`simulate`, or `allocate_neighbours` with spare capacity) and check the returned monitor's
+    `err` (use `raise_if_failed` inside jit to make overflow a loud error).
+    Returns (final state, final list, monitors [n_saves], snapshots [n_saves, n_fluid]).
+    """
+
+    def interval(carry, _):
+        s, nb, m = carry
+        s, nb, m, snap = save_interval(
+            s, nb, m, prm, cfg, dt, v_bound, steps_per_save,
+            static_steps=True, checkpoint=checkpoint,
+        )
+        return (s, nb, m), (m, snap)
+
+    mon = initial_monitor(st.x.dtype)
+    (st, nbrs, _), (mons, snaps) = jax.lax.scan(interval, (st, nbrs, mon), None, length=n_saves)
+    return st, nbrs, mons, snaps
+
+
+def raise_if_failed(x, mons: Monitor):
+    """`equinox.error_if` on a rollout's monitors: a loud error inside jit/grad/vmap."""
+    import equinox as eqx
+
+    err = jnp.max(mons.err)
+    x = eqx.error_if(x, (err & ERR_OVERFLOW) != 0, "neighbour-list overflow inside a traced "
+                     "rollout: allocate the list with more capacity (size it with a forward run)")
+    x = eqx.error_if(x, (err & ERR_NONFINITE) != 0, "non-finite values in the rollout")
+    x = eqx.error_if(x, (err & ERR_CONFORMATION) != 0, "det A <= 0 in the rollout")
+    x = eqx.error_if(x, (err & ERR_LEFT_BOX) != 0, "a particle left the neighbour box")
+    return x
+
+
+# --------------------------------------------------------------------------------------------
+# host driver
+# --------------------------------------------------------------------------------------------
+
+
+class RunResult(NamedTuple):
+    """Output of `simulate` (numpy arrays on the host)."""
+
+    t: np.ndarray  # [n_save + 1] save times [s], the initial state included
+    fields: dict  # name -> [n_save + 1, n_fluid]
+    monitor: dict  # name -> [n_save] per-interval extremes
+    final_state: ParticleState
+    dt: float
+    steps_per_save: int
+    n_steps: int
+    warnings: list
+    timing: dict  # wall times [s]: compile, run, reallocations
+    capacity: int  # final neighbour capacity
+    reallocations: int
+
+
+class Simulator:
+    """Compiles and runs the rollout for one static configuration and particle count.
+
+    Compiled chunk functions are cached per neighbour capacity, so runs with other
+    `FluidParams` (Re, Wi, β …) or another Δt reuse them.
+    """
+
+    def __init__(self, cfg: SolverConfig, n: int):
+        self.cfg = cfg
+        self.n = n
+        self.fns = neighbour_fns(cfg, n)
+        self._chunk_cache: dict = {}
+        self._init_cache: dict = {}
+        self.compile_count = 0
+
+    # neighbour lists ------------------------------------------------------------------------
+    def allocate(self, st: ParticleState, extra_capacity: int = 0):
+        return self.fns.allocate(list_positions(st.x, st.y, self.cfg), extra_capacity=extra_capacity)
+
+    def _key(self, nbrs):
+        return (nbrs.max_occupancy, nbrs.cell_list_capacity)
+
+    def _template(self, nbrs):
+        key = self._key(nbrs)
+        if key not in self._chunk_cache:
+            self._chunk_cache[key] = {"template": nbrs}
+        return self._chunk_cache[key]
+
+    def _with_template(self, template, arrays):
+        idx, ref, err = arrays
+        return dataclasses.replace(template, idx=idx, reference_position=ref, error=err)
+
+    @staticmethod
+    def _arrays(nbrs):
+        return (nbrs.idx, nbrs.reference_position, nbrs.error)
+
+    # compiled functions ---------------------------------------------------------------------
+    def _initialise_fn(self, nbrs):
+        entry = self._template(nbrs)
+        if "init" not in entry:
+            template = entry["template"]
+            cfg = self.cfg
+
+            @jax.jit
+            def f(st, arrays, prm):
+                return initialise(st, self._with_template(template, arrays), prm, cfg)
+
+            entry["init"] = f
+        return entry["init"]
+
+    def _chunk_fn(self, nbrs, n_intervals: int):
+        entry = self._template(nbrs)
+        key = ("chunk", n_intervals)
+        if key not in entry:
+            template = entry["template"]
+            cfg = self.cfg
+
+            def run(st, arrays, mon, prm, dt, v_bound, n_steps):
+                nb = self._with_template(template, arrays)
+
+                def interval(carry, _):
+                    s, b, m = carry
+                    s, b, m, snap = save_interval(
+                        s, b, m, prm, cfg, dt, v_bound, n_steps, static_steps=False
+                    )
+                    return (s, b, m), (m, snap)
+
+                (st, nb, mon), (mons, snaps) = jax.lax.scan(
+                    interval, (st, nb, mon), None, length=n_intervals
+                )
+                return st, self._arrays(nb), mon, mons, snaps
+
+            self.compile_count += 1
+            entry[key] = jax.jit(run)
+        return entry[key]
+
+    def _compiled_chunk(self, nbrs, n_intervals, args):
+        """AOT-compiled chunk (compile time measured apart from run time)."""
+        entry = self._template(nbrs)
+        key = ("compiled", n_intervals, jax.tree_util.tree_structure(args),
+               tuple((a.shape, a.dtype) for a in jax.tree_util.tree_leaves(args)))
+        if key in entry:
+            return entry[key], 0.0
+        t0 = time.perf_counter()
+        compiled = self._chunk_fn(nbrs, n_intervals).lower(*args).compile()
+        entry[key] = compiled
+        return compiled, time.perf_counter() - t0
+
+    # driver ---------------------------------------------------------------------------------
+    def simulate(
+        self,
+        st0: ParticleState,
+        prm: FluidParams,
+        *,
+        dt: float,
+        steps_per_save: int,
+        n_saves: int,
+        v_bound: float,
+        chunk_saves: int | None = None,
+        progress: Callable[[int, int, float], None] | None = None,
+        max_reallocations: int = 8,
+    ) -> RunResult:
+        """Run `n_saves` save intervals in chunks; overflow → reallocate and redo the chunk."""
+        cfg = self.cfg
+        dtype = st0.x.dtype
+        if chunk_saves is None:
+            chunk_saves = _pick_chunk(n_saves, steps_per_save)
+        timing = {"compile": 0.0, "run": 0.0, "allocate": 0.0}
+        t0 = time.perf_counter()
+        nbrs = self.allocate(st0)
+        timing["allocate"] += time.perf_counter() - t0
+        dt_a = jnp.asarray(dt, dtype)
+        vb = jnp.asarray(v_bound, dtype)
+        nst = jnp.asarray(steps_per_save, jnp.int32)
+
+        t0 = time.perf_counter()
+        st = self._initialise_fn(nbrs)(st0, self._arrays(nbrs), prm)
+        jax.block_until_ready(st)
+        timing["compile"] += time.perf_counter() - t0
+
+        mon = initial_monitor(dtype)
+        snaps_all: list = []
+        mons_all: list = []
+        reallocs = 0
+        done = 0
+        extra = 0
+        while done < n_saves:
+            n_int = min(chunk_saves, n_saves - done)
+            args = (st, self._arrays(nbrs), mon, prm, dt_a, vb, nst)
+            fn, ctime = self._compiled_chunk(nbrs, n_int, args)
+            timing["compile"] += ctime
+            t0 = time.perf_counter()
+            out = jax.block_until_ready(fn(*args))
+            timing["run"] += time.perf_counter() - t0
+            new_st, arrays, new_mon, mons, snaps = out
+            err = int(new_mon.err)
+            if err & ERR_OVERFLOW:
+                reallocs += 1
+                if reallocs > max_reallocations:
+                    raise SimulationError(
+                        err, int(new_mon.err_step), float(new_st.t),
+                        f"(after {max_reallocations} reallocations)",
+                    )
+                old = nbrs.max_occupancy
+                t0 = time.perf_counter()
+                while True:
+                    extra += max(1, int(np.ceil(0.5 * old / self.n)))
+                    nbrs = self.allocate(st, extra_capacity=extra)
+                    if nbrs.max_occupancy >= 1.5 * old:
+                        break
+                timing["allocate"] += time.perf_counter() - t0
+                continue  # redo the chunk from its start state
+            if err:
+                es = int(new_mon.err_step)
+                raise SimulationError(err, es, es * dt)
+            st, mon = new_st, new_mon
+            nbrs = self._with_template(self._template(nbrs)["template"], arrays)
+            snaps_all.append(jax.device_get(snaps))
+            mons_all.append(jax.device_get(mons))
+            done += n_int
+            if progress is not None:
+                progress(done, n_saves, float(st.t))
+
+        nf = cfg.n_fluid
+        init = {k: np.asarray(getattr(st0, k)[:nf]) for k in SAVED_FIELDS}
+        fields = {
+            k: np.concatenate([init[k][None]] + [np.asarray(s[k]) for s in snaps_all])
+            for k in SAVED_FIELDS
+        }
+        t = np.concatenate([[float(st0.t)]] + [np.asarray(s["t"]) for s in snaps_all])
+        monitor = {
+            name: np.concatenate([np.asarray(getattr(m, name)) for m in mons_all])
+            for name in Monitor._fields
+        }
+        warn = int(mon.warn)
+        warnings = []
+        if warn & WARN_SPEED:
+            warnings.append(
+                f"speed exceeded the a-priori bound {v_bound:.4g} m/s used for the time step "
+                f"(max {monitor['vmax'].max():.4g} m/s)"
+            )
+        if warn & WARN_MACH:
+            warnings.append(f"Mach number above 0.1 (max {monitor['vmax'].max() / float(prm.c):.3f})")
+        return RunResult(
+            t=t,
+            fields=fields,
+            monitor=monitor,
+            final_state=st,
+            dt=float(dt),
+            steps_per_save=steps_per_save,
+            n_steps=steps_per_save * n_saves,
+            warnings=warnings,
+            timing=timing,
+            capacity=int(nbrs.max_occupancy),
+            reallocations=reallocs,
+        )
+
+
+def _pick_chunk(n_saves: int, steps_per_save: int, target_steps: int = 2000) -> int:
+    """Save intervals per chunk: ~`target_steps` steps, a divisor of n_saves when possible."""
+    want = max(1, min(n_saves, round(target_steps / max(steps_per_save, 1))))
+    for c in range(want, 0, -1):
+        if n_saves % c == 0 and c >= want // 2:
+            return c
+    return want

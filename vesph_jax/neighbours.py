@@ -1,0 +1,55 @@
+"""jax-md neighbour lists for the SPH pair passes.
+
+Lists are `OrderedSparse` (each pair once, i < j) with a skin: built for r_cut + skin and rebuilt
+inside the jitted step only when a particle has moved skin/2 since the last build (jax-md's
+`update`). Wall–wall pairs are masked out: they carry no physics, and with fluid particles first
+this makes i the fluid particle of every pair (see `equations`). Overflow is never silent: the list's
+error flag is carried out of every chunk and the driver reallocates and redoes the chunk
+(`integrator.simulate`), or raises inside traced rollouts.
+
+`jax_md` is imported lazily (it costs seconds to import).
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+from .config import SolverConfig
+
+
+def neighbour_fns(cfg: SolverConfig, n: int):
+    """jax-md `NeighborListFns` for this configuration and particle count."""
+    from jax_md import partition, space
+
+    box = jnp.asarray(cfg.box, dtype=jnp.float32)
+    displacement, _ = space.periodic(box)
+    nf = cfg.n_fluid
+
+    def mask_wall_pairs(idx):
+        row = jnp.arange(idx.shape[0])[:, None]
+        wall_wall = (row >= nf) & (idx >= nf) & (idx < idx.shape[0])
+        return jnp.where(wall_wall, idx.shape[0], idx)
+
+    return partition.neighbor_list(
+        displacement,
+        box,
+        r_cutoff=cfg.r_cut,
+        dr_threshold=cfg.skin * cfg.dx,
+        capacity_multiplier=cfg.capacity_multiplier,
+        custom_mask_function=mask_wall_pairs,
+        format=partition.OrderedSparse,
+    )
+
+
+def list_positions(x, y, cfg: SolverConfig):
+    """(N, 2) positions in the neighbour box frame [0, Lx) × [0, Ly)."""
+    px = x - cfg.origin[0]
+    if cfg.periodic_x:
+        px = jnp.mod(px, cfg.box[0])
+    py = y - cfg.origin[1]
+    return jnp.stack([px, py], axis=-1)
+
+
+def did_overflow(nbrs) -> jnp.ndarray:
+    """Boolean (0-d) overflow flag of a jax-md list (neighbour or cell-list buffer)."""
+    return nbrs.did_buffer_overflow != 0
