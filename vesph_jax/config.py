@@ -10,6 +10,7 @@ import dataclasses
 
 SHIFT_VELOCITY = ("absolute", "relative")
 WALL_STRESS = ("shepard", "zero")
+WALL_CONTINUITY = ("ghost", "wall")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -40,6 +41,12 @@ class SolverConfig:
         skin: neighbour-list skin in units of Δx (rebuild when a particle moved skin/2).
         capacity_multiplier: jax-md neighbour capacity multiplier at allocation.
         check_box: end the run when a particle leaves the box (free-space scenes).
+        density_diffusion: δ of the Molteni & Colagrossi (2009) density-diffusion term (δ-SPH,
+            0 switches it off) [choice: 0.1, the customary value]. Without it the impact's
+            acoustic front rings (|ρ/ρ₀ − 1| reached 0.3 against V/c ≈ 0.08) and the negative
+            pressures behind it pair particles.
+        wall_continuity: velocity of a wall neighbour in the continuity equation: "ghost" (v_g,
+            spec §3 [choice]) or "wall" (the wall's own velocity, as in Adami et al. 2012).
         n_wall: number of wall particles (they follow the fluid particles).
         wall_pairs_per_particle: static size of the fluid–wall pair window per wall particle
             (a wall particle of the top layer has 15 fluid neighbours on an undisturbed lattice).
@@ -66,6 +73,8 @@ class SolverConfig:
     capacity_multiplier: float = 1.25
     check_box: bool = True
     wall_pairs_per_particle: float = 15.0
+    density_diffusion: float = 0.1
+    wall_continuity: str = "ghost"
 
     def __post_init__(self):
         if self.shift_velocity not in SHIFT_VELOCITY:
@@ -74,6 +83,10 @@ class SolverConfig:
             )
         if self.wall_stress not in WALL_STRESS:
             raise ValueError(f"wall_stress must be one of {WALL_STRESS}, got {self.wall_stress!r}")
+        if self.wall_continuity not in WALL_CONTINUITY:
+            raise ValueError(
+                f"wall_continuity must be one of {WALL_CONTINUITY}, got {self.wall_continuity!r}"
+            )
         if not self.dx > 0:
             raise ValueError(f"dx must be > 0, got {self.dx}")
 

@@ -10,12 +10,26 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from . import diagnostics
-from .scenes.drop import DropImpact
+
+if TYPE_CHECKING:
+    from .scenes.drop import DropImpact
+
+# `DropImpact` is imported lazily: `vesph_jax.scenes.drop` pulls in jax (through `parameters` and
+# `state`), and the CLI imports this module for `--help` and argument checks.
+
+
+def __getattr__(name):  # `from vesph_jax.drop_run import DropImpact` keeps working (PEP 562)
+    if name == "DropImpact":
+        from .scenes.drop import DropImpact
+
+        return DropImpact
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 #: The paper's fixed time step [s] (Xu & Zhou 2024), available as `dt="paper"`.
 PAPER_DT = 1e-6
@@ -82,6 +96,8 @@ class RunOptions:
     solver: dict = dataclasses.field(default_factory=dict)
 
     def drop(self) -> DropImpact:
+        from .scenes.drop import DropImpact
+
         return DropImpact(re=self.re, wi=self.wi, beta=self.beta, dx=self.dx, **self.scene)
 
     def validate(self) -> None:

@@ -263,10 +263,24 @@ def pass_one(
     vi, vj = vol[i], vol[j]
     dvx = vx[i] - vx[j]
     dvy = vy[i] - vy[j]
-    cont = m * (dvx * gx + dvy * gy)
+    if cfg.wall_continuity == "wall":
+        # the wall's own velocity (0) in the continuity equation (Adami et al. 2012)
+        cvx = jnp.where(pr.fj, dvx, vx[i])
+        cvy = jnp.where(pr.fj, dvy, vy[i])
+        cont = m * (cvx * gx + cvy * gy)
+    else:
+        cont = m * (dvx * gx + dvy * gy)
     kxx_, kxy_, kyx_, kyy_ = -dvx * gx, -dvx * gy, -dvy * gx, -dvy * gy
-    cols_i = [cont, vj * kxx_, vj * kxy_, vj * kyx_, vj * kyy_]
-    cols_j = [cont, vi * kxx_, vi * kxy_, vi * kyx_, vi * kyy_]
+    cont_i = cont_j = cont
+    if cfg.density_diffusion > 0:
+        # Molteni & Colagrossi (2009) δ-SPH diffusion, fluid–fluid pairs only:
+        # δ h c Σ_j 2 (ρ_j − ρ_i) (x_j − x_i)·∇_i W_ij / r² V_j
+        dd = cfg.density_diffusion * cfg.h * prm.c * 2.0 * (rho[j] - rho[i]) * (-pr.dwr)
+        dd = jnp.where(pr.fj, dd / (pr.r * pr.r), 0.0)
+        cont_i = cont + dd * vj
+        cont_j = cont - dd * vi
+    cols_i = [cont_i, vj * kxx_, vj * kxy_, vj * kyx_, vj * kyy_]
+    cols_j = [cont_j, vi * kxx_, vi * kxy_, vi * kyx_, vi * kyy_]
     if detection:
         # (x_j − x_i) = −(dx, dy) on the i side; on the j side ∇_j W = −∇_i W and
         # (x_i − x_j) = (dx, dy), which gives the same sign for L.

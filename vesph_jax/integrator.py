@@ -181,6 +181,15 @@ def shift(st: ParticleState, rates: Rates, prm: FluidParams, cfg: SolverConfig, 
     dxs = jnp.where(fluid, dxs * scale, 0.0)
     dys = jnp.where(fluid, dys * scale, 0.0)
     gt = p2.gt
+    txx = st.txx + gt[0] * dxs + gt[1] * dys
+    txy = st.txy + gt[2] * dxs + gt[3] * dys
+    tyy = st.tyy + gt[4] * dxs + gt[5] * dys
+    # The uncorrected SPH gradient of τ is one-sided at the surface and the wall; where the
+    # corrected stress would leave the conformation tensor non-positive-definite the particle
+    # keeps its uncorrected stress (a limiter; the correction is O(δr) anyway).
+    det_new, eig_new = eq.conformation_det(txx, txy, tyy, prm)
+    det_old, eig_old = eq.conformation_det(st.txx, st.txy, st.tyy, prm)
+    keep = (eig_new > 0.5 * eig_old) | (eig_new > 0.5)
     return dataclasses.replace(
         st,
         x=st.x + dxs,
@@ -188,9 +197,9 @@ def shift(st: ParticleState, rates: Rates, prm: FluidParams, cfg: SolverConfig, 
         vx=vx + p1.kxx * dxs + p1.kxy * dys,
         vy=vy + p1.kyx * dxs + p1.kyy * dys,
         rho=st.rho + p2.grho_x * dxs + p2.grho_y * dys,
-        txx=st.txx + gt[0] * dxs + gt[1] * dys,
-        txy=st.txy + gt[2] * dxs + gt[3] * dys,
-        tyy=st.tyy + gt[4] * dxs + gt[5] * dys,
+        txx=jnp.where(keep, txx, st.txx),
+        txy=jnp.where(keep, txy, st.txy),
+        tyy=jnp.where(keep, tyy, st.tyy),
     )
 
 

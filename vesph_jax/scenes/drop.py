@@ -8,12 +8,15 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..config import SolverConfig
-from ..parameters import FluidParams, from_dimensionless
-from ..state import ParticleState, make_state
+
+if TYPE_CHECKING:  # jax-free import: parameters and state import jax (lazily below)
+    from ..parameters import FluidParams
+    from ..state import ParticleState
 
 
 @dataclasses.dataclass(frozen=True)
@@ -61,6 +64,8 @@ class DropImpact:
 
     def params(self, dtype=None, *, re=None, wi=None, beta=None) -> FluidParams:
         """Traced `FluidParams` (Re varied through η₀ with ρ₀, V, d₀ fixed)."""
+        from ..parameters import from_dimensionless
+
         return from_dimensionless(
             self.re if re is None else re,
             self.wi if wi is None else wi,
@@ -101,6 +106,8 @@ class DropImpact:
 
     def build(self, dtype, **cfg_options) -> tuple[SolverConfig, ParticleState]:
         """Static configuration and initial state (uniform velocity −V, ρ = ρ₀, τ = 0)."""
+        from ..state import make_state
+
         (fx, fy), (wx, wy) = self.lattice()
         origin, size = self.box()
         cfg = SolverConfig(

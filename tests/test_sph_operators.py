@@ -1,0 +1,131 @@
+"""SPH first-derivative operators of `equations.pass_one` on a square lattice patch.
+
+For a linear velocity field v = v₀ + G x the exact gradient is k = G and the exact continuity
+rate is dρ/dt = −ρ tr G. On a perfect square lattice with h = 1.5Δx the uncorrected SPH gradient
+Σ_j V_j (v_j − v_i) ⊗ ∇_i W_ij equals 1.0067 × exact for particles with full kernel support
+(physics-spec §2), so the tolerance against the exact value is 1 % and against 1.0067 × exact
+1e-3. The kernel-gradient correction matrix L_i = Σ_j V_j (x_j − x_i) ⊗ ∇_i W_ij (Bonet & Lok
+1999; Marrone et al. 2010's B_i⁻¹) is then 1.0067 I.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from conftest import square_lattice
+from scipy.spatial import cKDTree
+
+from vesph_jax import equations as eq
+from vesph_jax.config import SolverConfig
+from vesph_jax.kernels import cubic_w
+from vesph_jax.parameters import fluid_params
+
+DX = 1e-3
+NSIDE = 16
+LATTICE_GRADIENT_FACTOR = 1.0067  # physics-spec §2
+
+G_CASES = {
+    "general": np.array([[3.0, -1.5], [2.0, 0.5]]),
+    "shear": np.array([[0.0, 10.0], [0.0, 0.0]]),
+    "rotation": np.array([[0.0, -4.0], [4.0, 0.0]]),
+    "compression": np.array([[-2.0, 0.0], [0.0, -2.0]]),
+}
+
+
+def brute_idx(x, y, rc):
+    """(2, P) pair index array, i < j, all pairs closer than rc (OrderedSparse convention)."""
+    pairs = cKDTree(np.stack([x, y], axis=1)).query_pairs(rc, output_type="ndarray")
+    pairs = np.sort(pairs, axis=1)
+    return jnp.asarray(pairs.T.astype(np.int32))
+
+
+@pytest.fixture(scope="module")
+def patch():
+    x, y = square_lattice(NSIDE, DX)
+    n = x.size
+    cfg = SolverConfig(dx=DX, n_fluid=n, n_wall=0, box=(NSIDE * DX * 2, NSIDE * DX * 2))
+    idx = brute_idx(x, y, cfg.r_cut * 1.01)  # a little beyond 2h, as a skin list would
+    pr = eq.pair_geometry(jnp.asarray(x), jnp.asarray(y), idx, cfg)
+    # full support: at least 2h = 3Δx (plus one) from every edge of the patch
+    margin = cfg.r_cut + DX
+    lo, hi = margin, NSIDE * DX - margin
+    interior = (x > lo) & (x < hi) & (y > lo) & (y < hi)
+    assert interior.sum() >= 36
+    prm = fluid_params(rho0=1000.0, dtype=jnp.float64)
+
+    @jax.jit
+    def run(vx, vy):
+        rho = jnp.full((n,), prm.rho0)
+        return eq.pass_one(pr, vx, vy, rho, prm, cfg, detection=True)
+
+    return dict(x=x, y=y, cfg=cfg, interior=interior, prm=prm, run=run)
+
+
+@pytest.mark.parametrize("case", list(G_CASES))
+def test_velocity_gradient_of_linear_field(patch, case):
+    G = G_CASES[case]
+    x, y = patch["x"], patch["y"]
+    v0 = np.array([0.7, -1.3])  # a uniform velocity must not matter (Galilean invariance)
+    vx = v0[0] + G[0, 0] * x + G[0, 1] * y
+    vy = v0[1] + G[1, 0] * x + G[1, 1] * y
+    p1 = patch["run"](jnp.asarray(vx), jnp.asarray(vy))
+    m = patch["interior"]
+    k = np.stack(
+        [np.asarray(p1.kxx)[m], np.asarray(p1.kxy)[m], np.asarray(p1.kyx)[m], np.asarray(p1.kyy)[m]]
+    )  # k^{αβ} = ∂v^α/∂x^β
+    exact = G.reshape(4, 1)
+    scale = np.abs(G).max()
+    # within the lattice error (1 %) of the exact gradient
+    np.testing.assert_allclose(k, np.broadcast_to(exact, k.shape), rtol=0, atol=1e-2 * scale)
+    # and precisely the spec's lattice factor
+    np.testing.assert_allclose(
+        k, LATTICE_GRADIENT_FACTOR * np.broadcast_to(exact, k.shape), rtol=0, atol=1e-3 * scale
+    )
+
+
+@pytest.mark.parametrize("case", list(G_CASES))
+def test_continuity_rate_of_linear_field(patch, case):
+    G = G_CASES[case]
+    x, y = patch["x"], patch["y"]
+    vx = G[0, 0] * x + G[0, 1] * y
+    vy = G[1, 0] * x + G[1, 1] * y
+    p1 = patch["run"](jnp.asarray(vx), jnp.asarray(vy))
+    rho0 = float(patch["prm"].rho0)
+    drho = np.asarray(p1.drho)[patch["interior"]]
+    exact = -rho0 * np.trace(G)
+    # |G_xx| + |G_yy| bounds |tr G|; |G|max keeps a tolerance for the traceless cases
+    scale = rho0 * max(abs(G[0, 0]) + abs(G[1, 1]), np.abs(G).max())
+    np.testing.assert_allclose(drho, exact, rtol=0, atol=1e-2 * scale)
+    np.testing.assert_allclose(drho, LATTICE_GRADIENT_FACTOR * exact, rtol=0, atol=1e-3 * scale)
+
+
+def test_kernel_sums_of_pass_one(patch):
+    # interior: C = ρ*/ρ₀ = Σ_j V_j W_ij ≈ 1.0034 (spec §2), ∇C = 0 (symmetry),
+    # L = B⁻¹ = 1.0067 I (spec §2 lattice factor)
+    n = patch["x"].size
+    z = jnp.zeros((n,))
+    p1 = patch["run"](z, z)
+    m = patch["interior"]
+    rho0 = float(patch["prm"].rho0)
+    np.testing.assert_allclose(np.asarray(p1.conc)[m], 1.0034, atol=1e-3)
+    np.testing.assert_allclose(np.asarray(p1.rho_star)[m] / rho0, 1.0034, atol=1e-3)
+    gscale = 1.0 / DX
+    np.testing.assert_allclose(np.asarray(p1.gcx)[m], 0.0, atol=1e-10 * gscale)
+    np.testing.assert_allclose(np.asarray(p1.gcy)[m], 0.0, atol=1e-10 * gscale)
+    np.testing.assert_allclose(np.asarray(p1.lxx)[m], LATTICE_GRADIENT_FACTOR, atol=1e-3)
+    np.testing.assert_allclose(np.asarray(p1.lyy)[m], LATTICE_GRADIENT_FACTOR, atol=1e-3)
+    np.testing.assert_allclose(np.asarray(p1.lxy)[m], 0.0, atol=1e-10)
+    np.testing.assert_allclose(np.asarray(p1.lyx)[m], 0.0, atol=1e-10)
+    # a corner particle has a quarter of its support: C well below 1 and ∇C pointing inward
+    # (∇C = Σ V ∇_i W points from the missing half to the particle: outward normal is −∇C)
+    x, y = patch["x"], patch["y"]
+    c0 = int(np.argmin(x + y))
+    r0 = np.hypot(x - x[c0], y - y[c0])
+    direct = float(jnp.sum(cubic_w(jnp.asarray(r0), patch["cfg"].h))) * DX * DX
+    assert float(p1.conc[c0]) == pytest.approx(direct, rel=1e-12)
+    assert float(p1.conc[c0]) < 0.6
+    assert float(p1.gcx[c0]) > 0 and float(p1.gcy[c0]) > 0
+    # the minimum fluid–fluid pair distance is the lattice spacing
+    assert float(p1.min_pair) == pytest.approx(DX, rel=1e-12)

@@ -1,0 +1,449 @@
+"""The `vesph` command line.
+
+    vesph run [--re 5] [--wi 1] [--beta 0.1] [--dx 4e-4] [--t-end 6] [--dt auto|paper|SECONDS]
+              [--precision float32|float64] [--shifting|--no-shifting] [--out PATH] [--png PATH]
+              [--set KEY=VALUE ...] [--quiet]
+
+Arguments are checked before jax is imported: a bad value prints one line
+``vesph: error: ...`` to stderr and exits with status 2. A failed simulation exits with status 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import difflib
+import math
+import os
+import sys
+import textwrap
+import time
+
+from . import __version__
+
+EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
+
+_BOOL_WORDS = {"true": True, "1": True, "yes": True, "false": False, "0": False, "no": False}
+
+
+class UsageError(Exception):
+    """Bad command-line input (exit status 2)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors: ``vesph: error: <message>`` and exit status 2."""
+
+    def error(self, message):  # noqa: D401 - argparse API
+        raise UsageError(message)
+
+
+def _options_defaults() -> dict:
+    from .drop_run import RunOptions  # jax-free at import (jax is imported inside functions)
+
+    return {
+        f.name: f.default
+        for f in dataclasses.fields(RunOptions)
+        if f.default is not dataclasses.MISSING
+    }
+
+
+def _dt_arg(text: str):
+    if text in ("auto", "paper"):
+        return text
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"must be 'auto', 'paper' or a number of seconds > 0, got {text!r}"
+        ) from None
+
+
+def build_parser() -> argparse.ArgumentParser:
+    d = _options_defaults()
+    parser = _Parser(
+        prog="vesph",
+        description="JAX SPH simulator of an Oldroyd-B drop impacting a wall (2D planar).",
+    )
+    parser.add_argument("--version", action="version", version=f"vesph {__version__}")
+    subs = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    r = subs.add_parser(
+        "run",
+        help="run one drop impact and write an HDF5 file and a PNG",
+        description=(
+            "Run one drop impact (defaults: the validation case Re = 5, Wi = 1, beta = 0.1) and\n"
+            "write the particles, diagnostics and metadata to one HDF5 file plus a PNG."
+        ),
+        epilog=_set_help(),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    r.add_argument(
+        "--re",
+        type=float,
+        default=d["re"],
+        help="Reynolds number rho0 V d0/eta0, > 0 (default: %(default)s)",
+    )
+    r.add_argument(
+        "--wi",
+        type=float,
+        default=d["wi"],
+        help="Weissenberg number lambda V/d0, >= 0 (default: %(default)s)",
+    )
+    r.add_argument(
+        "--beta",
+        type=float,
+        default=d["beta"],
+        help="viscosity ratio eta_s/eta0, in [0, 1] (default: %(default)s)",
+    )
+    r.add_argument(
+        "--dx",
+        type=float,
+        default=d["dx"],
+        help="particle spacing [m], < d0/5 (default: %(default)s)",
+    )
+    r.add_argument(
+        "--t-end",
+        type=float,
+        default=d["t_end"],
+        help="end time in units of d0/V, > 0 (default: %(default)s)",
+    )
+    r.add_argument(
+        "--dt",
+        type=_dt_arg,
+        default=d["dt"],
+        help="time step: 'auto' (stability limits), 'paper' (1e-6 s) or seconds "
+        "(default: %(default)s)",
+    )
+    r.add_argument(
+        "--precision",
+        choices=("float32", "float64"),
+        default=d["precision"],
+        help="floating-point precision (default: %(default)s)",
+    )
+    r.add_argument(
+        "--shifting",
+        action=argparse.BooleanOptionalAction,
+        default=d["shifting"],
+        help="particle shifting (default: on)"
+        if d["shifting"]
+        else "particle shifting (default: off)",
+    )
+    r.add_argument("--out", default="vesph_run.h5", help="output HDF5 file (default: %(default)s)")
+    r.add_argument("--png", default=None, help="output PNG (default: --out with suffix .png)")
+    r.add_argument("--no-png", action="store_true", help="do not write the PNG")
+    r.add_argument(
+        "--stress",
+        choices=("txx", "txy", "tyy", "p"),
+        default="txx",
+        help="field colouring the PNG's particle snapshots (default: %(default)s)",
+    )
+    r.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        dest="settings",
+        help="override a scene, solver or run item (repeatable); keys listed below",
+    )
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    return parser
+
+
+def _set_help() -> str:
+    from .drop_run import RUN_CHOICES, SCENE_CHOICES, SOLVER_CHOICES
+
+    def fmt(title, table):
+        items = ", ".join(f"{k} ({t.__name__})" for k, t in table.items())
+        return textwrap.fill(
+            items, width=78, initial_indent=f"  {title}: ", subsequent_indent="    "
+        )
+
+    return "\n".join(
+        [
+            "--set keys (bool: true/false/1/0/yes/no):",
+            fmt("scene", SCENE_CHOICES),
+            fmt("solver", SOLVER_CHOICES),
+            fmt("run", RUN_CHOICES),
+        ]
+    )
+
+
+# ------------------------------------------------------------------------------------------------
+# argument checks (no jax)
+# ------------------------------------------------------------------------------------------------
+
+
+def _convert(key: str, typ, text: str):
+    if typ is bool:
+        word = text.strip().lower()
+        if word not in _BOOL_WORDS:
+            raise UsageError(
+                f"--set {key}: expected a boolean (true/false/1/0/yes/no), got {text!r}"
+            )
+        return _BOOL_WORDS[word]
+    if typ is int:
+        try:
+            return int(text)
+        except ValueError:
+            raise UsageError(f"--set {key}: expected an integer, got {text!r}") from None
+    if typ is float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise UsageError(f"--set {key}: expected a number, got {text!r}") from None
+        if not math.isfinite(v):
+            raise UsageError(f"--set {key}: must be a finite number, got {text!r}")
+        return v
+    return typ(text)
+
+
+def parse_settings(settings: list[str]) -> tuple[dict, dict, dict]:
+    """`KEY=VALUE` strings -> (scene, solver, run) dicts of converted values."""
+    from .drop_run import RUN_CHOICES, SCENE_CHOICES, SOLVER_CHOICES
+
+    tables = (("scene", SCENE_CHOICES), ("solver", SOLVER_CHOICES), ("run", RUN_CHOICES))
+    valid = sorted(k for _, t in tables for k in t)
+    out: dict = {"scene": {}, "solver": {}, "run": {}}
+    for item in settings:
+        key, sep, text = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise UsageError(f"--set expects KEY=VALUE, got {item!r}")
+        for where, table in tables:
+            if key in table:
+                out[where][key] = _convert(key, table[key], text.strip())
+                break
+        else:
+            close = difflib.get_close_matches(key, valid, n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise UsageError(f"--set: unknown key {key!r}{hint}; valid keys: {', '.join(valid)}")
+    return out["scene"], out["solver"], out["run"]
+
+
+def _check_output(path: str, flag: str) -> str:
+    if not path:
+        raise UsageError(f"{flag}: empty path")
+    if os.path.isdir(path):
+        raise UsageError(f"{flag} {path!r} is a directory; give a file name")
+    directory = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(directory):
+        raise UsageError(f"{flag} {path!r}: directory {directory!r} does not exist")
+    if not os.access(directory, os.W_OK | os.X_OK):
+        raise UsageError(f"{flag} {path!r}: directory {directory!r} is not writable")
+    if os.path.exists(path) and not os.access(path, os.W_OK):
+        raise UsageError(f"{flag} {path!r} exists and is not writable")
+    return path
+
+
+def options_from_args(args):
+    """Check the `run` arguments and build `RunOptions` (raises UsageError)."""
+    for flag, v in (
+        ("--re", args.re),
+        ("--wi", args.wi),
+        ("--beta", args.beta),
+        ("--dx", args.dx),
+        ("--t-end", args.t_end),
+    ):
+        if not math.isfinite(v):
+            raise UsageError(f"{flag} must be a finite number, got {v!r}")
+    if isinstance(args.dt, float) and not (math.isfinite(args.dt) and args.dt > 0):
+        raise UsageError(
+            f"--dt must be 'auto', 'paper' or a finite number of seconds > 0, got {args.dt!r}"
+        )
+    scene, solver, run = parse_settings(args.settings)
+    from .drop_run import RunOptions
+
+    opts = RunOptions(
+        re=args.re,
+        wi=args.wi,
+        beta=args.beta,
+        dx=args.dx,
+        t_end=args.t_end,
+        dt=args.dt,
+        precision=args.precision,
+        shifting=args.shifting,
+        scene=scene,
+        solver=solver,
+    )
+    for k, v in run.items():
+        setattr(opts, k, v)
+    if opts.chunk_steps < 0:
+        raise UsageError(f"chunk_steps must be >= 0 (0: automatic), got {opts.chunk_steps}")
+    out = _check_output(args.out, "--out")
+    png = None
+    if not args.no_png:
+        png = args.png if args.png is not None else os.path.splitext(out)[0] + ".png"
+        png = _check_output(png, "--png")
+        if os.path.abspath(png) == os.path.abspath(out):
+            raise UsageError("--png and --out name the same file")
+    try:
+        opts.validate()
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    return opts, out, png
+
+
+# ------------------------------------------------------------------------------------------------
+# progress and summary
+# ------------------------------------------------------------------------------------------------
+
+
+class ProgressBar:
+    """Text progress bar on stderr, updated once per compiled chunk."""
+
+    def __init__(self, time_scale: float, stream=None, width: int = 30):
+        self.time_scale = time_scale
+        self.stream = stream if stream is not None else sys.stderr
+        self.width = width
+        self.t0 = time.perf_counter()
+        self.first = None  # (time, done) of the first update (the first chunk includes compile)
+        self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
+        self._last_len = 0
+
+    def start(self, text: str):
+        self._emit(text, final=not self.tty)
+
+    def __call__(self, done: int, total: int, t: float):
+        now = time.perf_counter()
+        elapsed = now - self.t0
+        if self.first is None:
+            self.first = (now, done)
+        frac = done / total if total else 1.0
+        n = int(round(frac * self.width))
+        bar = "#" * n + "." * (self.width - n)
+        eta = ""
+        f_t, f_done = self.first
+        if done > f_done and done < total:
+            rate = (now - f_t) / (done - f_done)
+            eta = f"  eta {rate * (total - done):.0f} s"
+        text = (
+            f"[{bar}] {done}/{total} saves  T = {t / self.time_scale:.2f}  "
+            f"elapsed {elapsed:.1f} s{eta}"
+        )
+        self._emit(text, final=(done >= total) or not self.tty)
+
+    def _emit(self, text: str, final: bool):
+        if self.tty:
+            pad = max(0, self._last_len - len(text))
+            self.stream.write("\r" + text + " " * pad + ("\n" if final else ""))
+            self._last_len = 0 if final else len(text)
+        else:
+            self.stream.write(text + "\n")
+        self.stream.flush()
+
+
+def format_summary(res, out: str, png: str | None) -> str:
+    from .plotting import LITERATURE, is_validation_case
+
+    s = res.summary
+    o = res.options
+    lines = [
+        f"vesph run: Re = {o.re:g}, Wi = {o.wi:g}, beta = {o.beta:g}, dx = {o.dx:g} m, "
+        f"T_end = {o.t_end:g}, {o.precision}, shifting {'on' if o.shifting else 'off'}"
+    ]
+    lit = is_validation_case(o.re, o.wi, o.beta)
+
+    def ref(what):
+        if not lit:
+            return ""
+        vals = " / ".join(f"{v:.3f}" for v in LITERATURE[what].values())
+        return f"   [paper / Fang 2006 / Oishi 2012: {vals}]"
+
+    lines.append(f"  d_max            {s['d_max']:.4f} at T = {s['T_d_max']:.2f}{ref('d_max')}")
+    lines.append(f"  d_min            {s['d_min']:.4f} at T = {s['T_d_min']:.2f}{ref('d_min')}")
+    lines.append(
+        f"  h_max            {s['h_max']:.4f} (bounce: {'yes' if s['bounce'] else 'no'}; "
+        f"threshold {s['bounce_threshold']:.3g}, first contact T = {s['T_contact']:.2f})"
+    )
+    lines.append(f"  min pair / dx    {s['min_pair_over_dx']:.3f}")
+    lines.append(f"  max Mach         {s['max_mach']:.4f}")
+    lines.append(f"  max |rho/rho0-1| {s['max_density_variation']:.4g}")
+    lines.append(f"  min det A        {s['min_det_A']:.4g}")
+    info = res.dt_info
+    lines.append(
+        f"  dt               {res.dt:.4g} s (policy {info.get('policy')}, active limit "
+        f"{info.get('active_limit')} = {info['limits'][info['active_limit']]:.4g} s, "
+        f"{info.get('steps_per_save')} steps/save)"
+    )
+    lines.append(f"  steps            {res.n_steps}")
+    tm = res.timing
+    lines.append(
+        f"  wall time        compile {tm.get('compile', 0):.1f} s, run {tm.get('run', 0):.1f} s, "
+        f"total {tm.get('simulate_wall', 0):.1f} s"
+    )
+    if res.warnings:
+        lines.append(f"  warnings         {len(res.warnings)}:")
+        lines.extend(f"    - {w}" for w in res.warnings)
+    else:
+        lines.append("  warnings         none")
+    lines.append(f"  output           {out}")
+    if png:
+        lines.append(f"  plot             {png}")
+    return "\n".join(lines)
+
+
+# ------------------------------------------------------------------------------------------------
+# commands
+# ------------------------------------------------------------------------------------------------
+
+
+def cmd_run(args, argv: list[str]) -> int:
+    opts, out, png = options_from_args(args)  # raises UsageError before any jax import
+
+    from .drop_run import run_drop
+    from .integrator import SimulationError
+
+    progress = None
+    if not args.quiet:
+        progress = ProgressBar(opts.drop().time_scale)
+        progress.start(
+            f"vesph: compiling and running (Re = {opts.re:g}, Wi = {opts.wi:g}, "
+            f"beta = {opts.beta:g}, dx = {opts.dx:g} m, T_end = {opts.t_end:g}) ..."
+        )
+    try:
+        res = run_drop(opts, progress=progress)
+    except SimulationError as e:
+        print(f"vesph: error: {e}", file=sys.stderr)
+        return EXIT_FAILED
+
+    from .io import write_run
+
+    try:
+        write_run(out, res, ["vesph", *argv])
+    except OSError as e:
+        print(f"vesph: error: could not write {out!r}: {e}", file=sys.stderr)
+        return EXIT_FAILED
+    if png:
+        from .plotting import plot_run
+
+        try:
+            plot_run(out, png, stress=args.stress)
+        except Exception as e:  # the HDF5 file is written: report and fail softly
+            print(f"vesph: error: could not write the plot {png!r}: {e}", file=sys.stderr)
+            print(format_summary(res, out, None))
+            return EXIT_FAILED
+    print(format_summary(res, out, png))
+    return EXIT_OK
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the `vesph` console script; returns the exit status."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        if args.command is None:
+            parser.print_help(sys.stderr)
+            return EXIT_USAGE
+        if args.command == "run":
+            return cmd_run(args, argv)
+        raise UsageError(f"unknown command {args.command!r}")  # pragma: no cover
+    except UsageError as e:
+        print(f"vesph: error: {e}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("vesph: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

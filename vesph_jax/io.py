@@ -1,0 +1,321 @@
+"""One HDF5 file per drop-impact run: `write_run` and `read_run`.
+
+Layout (n_save save times, the initial state included; n_fluid fluid particles):
+
+* ``/particles/<field>`` [n_save, n_fluid]: x, y [m], vx, vy [m/s], rho [kg/m³], txx, txy, tyy [Pa],
+  surface [-], p [Pa] (p = c²(ρ − ρ₀)); ``/particles/id`` [n_fluid] (stable particle ids: the array
+  index, particles are never reordered) and ``/particles/T`` [n_save] (save times, units d₀/V).
+* ``/series/T``, ``/series/spread``, ``/series/height``, ``/series/cluster_size`` and
+  ``/series/energy_<name>`` [n_save] (one value per save time).
+* ``/monitor/<name>`` [n_save − 1]: per-interval extremes; entry k belongs to the save interval
+  (T[k], T[k+1]], i.e. to the interval ending at T[k+1].
+* root attributes: the `RunOptions` fields (`dt_option` for `RunOptions.dt`, since ``dt`` is the
+  time step actually used), the `DropImpact` fields, the derived parameters, dt, dt_info, n_steps,
+  timing, warnings, versions, command line, solver config and creation time. Dicts and lists are
+  JSON strings; the root attribute ``json_attributes`` lists which ones (`read_run` decodes them).
+* ``/summary`` and ``/conventions`` groups: `DropResult.summary` and `diagnostics.CONVENTIONS` as
+  attributes.
+
+The file is written to a temporary file in the target directory and renamed into place, so a crash
+never leaves a partial file under the target name.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import json
+import os
+import platform
+import sys
+import tempfile
+from importlib import metadata
+from typing import Any
+
+import numpy as np
+
+#: Format version of the file layout (bump on incompatible changes).
+FORMAT_VERSION = 1
+
+#: Units of the datasets (stored as a `units` attribute on each).
+UNITS = {
+    "x": "m",
+    "y": "m",
+    "vx": "m/s",
+    "vy": "m/s",
+    "rho": "kg/m^3",
+    "txx": "Pa",
+    "txy": "Pa",
+    "tyy": "Pa",
+    "p": "Pa",
+    "surface": "1 (flag: 1 surface, 0 interior)",
+    "id": "1",
+    "T": "d0/V",
+    "spread": "d0",
+    "height": "d0",
+    "cluster_size": "particles",
+    "vmax": "m/s",
+    "drho": "1 (max |rho/rho0 - 1|)",
+    "min_pair": "m",
+    "min_det": "1",
+    "min_eig": "1",
+    "n_rebuild": "rebuilds per interval",
+    "err": "error bits (sticky)",
+    "err_step": "step (-1: none)",
+    "warn": "warning bits (sticky)",
+}
+
+_DISTRIBUTIONS = {
+    "vesph_jax": "vesph-jax",
+    "jax": "jax",
+    "jaxlib": "jaxlib",
+    "jax_md": "jax-md",
+    "numpy": "numpy",
+    "h5py": "h5py",
+    "equinox": "equinox",
+    "scipy": "scipy",
+}
+
+
+def _json_default(o):
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if dataclasses.is_dataclass(o) and not isinstance(o, type):
+        return dataclasses.asdict(o)
+    if isinstance(o, (set, frozenset)):
+        return sorted(o)
+    return repr(o)
+
+
+def _dumps(obj) -> str:
+    # Python's json writes inf/nan as Infinity/NaN (read back by `json.loads`).
+    return json.dumps(obj, default=_json_default, sort_keys=True)
+
+
+def versions() -> dict:
+    """Versions of the packages that define a run (from the installed metadata: no imports)."""
+    out = {}
+    for key, dist in _DISTRIBUTIONS.items():
+        try:
+            out[key] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            out[key] = "not installed"
+    try:
+        from . import __version__
+
+        out["vesph_jax_module"] = __version__
+    except ImportError:  # pragma: no cover
+        pass
+    out["python"] = platform.python_version()
+    out["platform"] = platform.platform()
+    if "jax" in sys.modules:  # the run imported it already: record where it ran
+        try:
+            jax = sys.modules["jax"]
+            out["jax_backend"] = jax.default_backend()
+            out["jax_devices"] = [str(d) for d in jax.devices()]
+        except Exception:  # pragma: no cover - informational only
+            pass
+    return out
+
+
+class _Attrs:
+    """Attribute writer that JSON-encodes dicts/lists/None and remembers which it encoded."""
+
+    def __init__(self, node):
+        self.node = node
+        self.json_keys: list[str] = []
+
+    def __setitem__(self, key: str, value: Any):
+        if isinstance(value, (dict, list, tuple)) or value is None:
+            self.node.attrs[key] = _dumps(value)
+            self.json_keys.append(key)
+        elif isinstance(value, (bool, np.bool_)):
+            self.node.attrs[key] = np.bool_(value)
+        elif isinstance(value, (int, float, str, np.generic)):
+            self.node.attrs[key] = value
+        else:
+            self.node.attrs[key] = _dumps(value)
+            self.json_keys.append(key)
+
+    def finish(self):
+        self.node.attrs["json_attributes"] = _dumps(sorted(self.json_keys))
+
+
+def _dataset(group, name, data, **kw):
+    ds = group.create_dataset(name, data=np.asarray(data), **kw)
+    if name in UNITS:
+        ds.attrs["units"] = UNITS[name]
+    elif name.startswith("energy_"):
+        ds.attrs["units"] = "J/m (per unit depth)"
+    return ds
+
+
+def _write(f, result, command_line: list[str]) -> None:
+    from . import diagnostics
+
+    scene = result.scene
+    opts = result.options
+    fields = result.fields
+    T = np.asarray(result.T, dtype=np.float64)
+    n_save = T.size
+    n_fluid = int(np.asarray(fields["x"]).shape[1])
+
+    # particles -----------------------------------------------------------------------------
+    gp = f.create_group("particles")
+    gp.attrs["description"] = (
+        "fluid particles at the save times; row k is the state at T[k] (T[0] = initial state)"
+    )
+    chunks = (1, n_fluid) if n_fluid else None
+    for name, arr in fields.items():
+        arr = np.asarray(arr)
+        if arr.shape != (n_save, n_fluid):
+            raise ValueError(f"field {name!r} has shape {arr.shape}, expected {(n_save, n_fluid)}")
+        _dataset(gp, name, arr, chunks=chunks, compression="gzip", compression_opts=4)
+    rho = np.asarray(fields["rho"])
+    p = (scene.c**2 * (rho.astype(np.float64) - scene.rho0)).astype(rho.dtype)
+    ds = _dataset(gp, "p", p, chunks=chunks, compression="gzip", compression_opts=4)
+    ds.attrs["definition"] = "p = c^2 (rho - rho0)"
+    _dataset(gp, "id", np.arange(n_fluid, dtype=np.int64))
+    _dataset(gp, "T", T)
+
+    # series ----------------------------------------------------------------------------------
+    gs = f.create_group("series")
+    gs.attrs["description"] = "one value per save time T (units d0/V); conventions in /conventions"
+    _dataset(gs, "T", T)
+    _dataset(gs, "spread", np.asarray(result.spread, dtype=np.float64))
+    _dataset(gs, "height", np.asarray(result.height, dtype=np.float64))
+    _dataset(gs, "cluster_size", np.asarray(result.cluster_size, dtype=np.int64))
+    for name, arr in result.energies.items():
+        _dataset(gs, f"energy_{name}", np.asarray(arr, dtype=np.float64))
+    gs.attrs["energy_note"] = (
+        "kinetic, gravitational, elastic energy per unit depth; dissipated = E(0) - their sum"
+    )
+
+    # monitor ---------------------------------------------------------------------------------
+    gm = f.create_group("monitor")
+    gm.attrs["description"] = (
+        "per-interval extremes: entry k belongs to the save interval (T[k], T[k+1]], i.e. to the "
+        "interval ending at T[k+1]; length n_save - 1"
+    )
+    gm.attrs["T_end"] = T[1:]
+    for name, arr in result.monitor.items():
+        arr = np.asarray(arr)
+        if arr.shape[0] != n_save - 1:
+            raise ValueError(f"monitor {name!r} has length {arr.shape[0]}, expected {n_save - 1}")
+        _dataset(gm, name, arr)
+
+    # summary, conventions ------------------------------------------------------------------
+    a = _Attrs(f.create_group("summary"))
+    for k, v in result.summary.items():
+        a[k] = v
+    a.finish()
+    a = _Attrs(f.create_group("conventions"))
+    for k, v in diagnostics.CONVENTIONS.items():
+        a[k] = v
+    a.finish()
+
+    # root attributes ---------------------------------------------------------------------------
+    a = _Attrs(f)
+    a["format"] = "vesph_jax drop-impact run"
+    a["format_version"] = FORMAT_VERSION
+    a["created"] = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+    a["command_line"] = " ".join(command_line)
+    a["command_argv"] = list(command_line)
+    scene_fields = dataclasses.asdict(scene)
+    for k, v in scene_fields.items():
+        a[k] = v
+    a["scene_fields"] = scene_fields
+    opt_fields = dataclasses.asdict(opts)
+    for k, v in opt_fields.items():
+        if k in scene_fields:  # re, wi, beta, dx: the scene is built from them
+            continue
+        a["dt_option" if k == "dt" else k] = v
+    a["run_options"] = opt_fields
+    a["time_scale"] = float(scene.time_scale)
+    a["impact_speed"] = float(scene.impact_speed)
+    a["params"] = dict(result.params)
+    for k, v in result.params.items():
+        a[f"param_{k}"] = float(v)
+    a["dt"] = float(result.dt)
+    a["dt_info"] = dict(result.dt_info)
+    a["n_steps"] = int(result.n_steps)
+    a["n_save"] = int(n_save)
+    a["n_fluid"] = int(n_fluid)
+    a["timing"] = dict(result.timing)
+    a["warnings"] = [str(w) for w in result.warnings]
+    a["versions"] = versions()
+    cfg = result.solver_config
+    a["solver_config"] = dataclasses.asdict(cfg) if dataclasses.is_dataclass(cfg) else repr(cfg)
+    a.finish()
+
+
+def write_run(path, result, command_line: list[str] | None = None) -> str:
+    """Write `result` (a `drop_run.DropResult`) to the HDF5 file `path`; returns the path.
+
+    The file appears atomically: it is written to a temporary file in the same directory and
+    renamed over `path` only when complete.
+    """
+    import h5py
+
+    path = os.fspath(path)
+    if command_line is None:
+        command_line = list(sys.argv)
+    directory = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(path)}.", suffix=".tmp", dir=directory)
+    os.close(fd)
+    try:
+        with h5py.File(tmp, "w") as f:
+            _write(f, result, command_line)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+    return path
+
+
+def _decode_attrs(node) -> dict:
+    raw = {k: node.attrs[k] for k in node.attrs}
+    json_keys = set(json.loads(raw.pop("json_attributes", "[]")))
+    out = {}
+    for k, v in raw.items():
+        if isinstance(v, bytes):
+            v = v.decode()
+        if k in json_keys:
+            v = json.loads(v)
+        elif isinstance(v, np.generic):
+            v = v.item()
+        out[k] = v
+    return out
+
+
+def read_run(path, particles: bool = True) -> dict:
+    """Read a file written by `write_run`.
+
+    Returns a dict with
+      * "attrs": root attributes (JSON ones decoded: dicts, lists),
+      * "summary", "conventions": the attributes of those groups,
+      * "series": name -> array [n_save] (T, spread, height, cluster_size, energy_*),
+      * "monitor": name -> array [n_save − 1] (intervals ending at T[1:]),
+      * "particles": name -> array [n_save, n_fluid] (plus id, T), only if `particles`.
+    """
+    import h5py
+
+    with h5py.File(os.fspath(path), "r") as f:
+        out = {
+            "attrs": _decode_attrs(f),
+            "summary": _decode_attrs(f["summary"]),
+            "conventions": _decode_attrs(f["conventions"]),
+            "series": {k: f["series"][k][()] for k in f["series"]},
+            "monitor": {k: f["monitor"][k][()] for k in f["monitor"]},
+        }
+        if particles:
+            out["particles"] = {k: f["particles"][k][()] for k in f["particles"]}
+    return out

@@ -1,0 +1,199 @@
+"""A one-page PNG of a drop-impact run (from the HDF5 file of `vesph_jax.io.write_run`).
+
+matplotlib is imported inside the functions (Agg backend), so importing this module is cheap.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+#: Literature values of the validation case Re = 5, Wi = 1, β = 0.1 (2D planar Oldroyd-B drop):
+#: maximum spreading width and minimum width after recoil, in units of d₀.
+LITERATURE = {
+    "d_max": {
+        "paper (Xu & Zhou 2024)": 2.195,
+        "Fang et al. 2006": 2.275,
+        "Oishi et al. 2012": 2.206,
+    },
+    "d_min": {
+        "paper (Xu & Zhou 2024)": 1.736,
+        "Fang et al. 2006": 1.751,
+        "Oishi et al. 2012": 1.833,
+    },
+}
+
+#: (Re, Wi, beta) of the validation case.
+VALIDATION_CASE = (5.0, 1.0, 0.1)
+
+STRESS_LABELS = {
+    "txx": r"$\tau_{xx}$ [Pa]",
+    "txy": r"$\tau_{xy}$ [Pa]",
+    "tyy": r"$\tau_{yy}$ [Pa]",
+    "p": r"$p$ [Pa]",
+}
+
+_LINESTYLES = ["--", ":", "-."]
+
+
+def is_validation_case(re: float, wi: float, beta: float) -> bool:
+    """True when (Re, Wi, β) is the validation case (5, 1, 0.1)."""
+    return all(
+        math.isclose(float(a), b, rel_tol=1e-9, abs_tol=1e-12)
+        for a, b in zip((re, wi, beta), VALIDATION_CASE, strict=True)
+    )
+
+
+def _snapshot_indices(T: np.ndarray, times, n: int = 4) -> list[int]:
+    if times is None:
+        times = np.linspace(T[0], T[-1], min(n, T.size))
+    idx = [int(np.argmin(np.abs(T - float(t)))) for t in times]
+    out: list[int] = []
+    for i in idx:  # keep order, drop duplicates
+        if i not in out:
+            out.append(i)
+    return out
+
+
+def plot_run(h5_path, png_path, stress: str = "txx", times=None, dpi: int = 130) -> str:
+    """Write a PNG with d(T), h(T) and particle snapshots coloured by `stress`.
+
+    Args:
+        h5_path: file written by `vesph_jax.io.write_run`.
+        png_path: output PNG.
+        stress: "txx", "txy", "tyy" or "p" (colour of the snapshots, one common scale).
+        times: snapshot times in units of d₀/V (nearest saved times are shown); default 4 times
+            evenly spaced over the run.
+    Returns the PNG path.
+    """
+    if stress not in STRESS_LABELS:
+        raise ValueError(f"stress must be one of {sorted(STRESS_LABELS)}, got {stress!r}")
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+    from matplotlib import colors
+
+    from .io import read_run
+
+    run = read_run(h5_path)
+    at, summ, ser, par = run["attrs"], run["summary"], run["series"], run["particles"]
+    T = np.asarray(ser["T"])
+    d0, dx = float(at["d0"]), float(at["dx"])
+    re, wi, beta = float(at["re"]), float(at["wi"]), float(at["beta"])
+    snaps = _snapshot_indices(T, times)
+
+    x, y = par["x"] / d0, par["y"] / d0
+    xs = np.concatenate([x[k][np.isfinite(x[k])] for k in snaps])
+    ys = np.concatenate([y[k][np.isfinite(y[k])] for k in snaps])
+    half = max(float(np.max(np.abs(xs))), 0.5) + 0.15
+    ytop = float(np.max(ys)) + 0.15
+    ybot = -0.15
+    # figure size: the snapshot row keeps equal aspect without large empty margins
+    width, top_h = 13.0, 3.7
+    panel_w = (width - 1.3) / max(len(snaps), 1)
+    snap_h = min(max(panel_w * (ytop - ybot) / (2 * half) + 0.9, 2.2), 6.0)
+    fig = plt.figure(figsize=(width, top_h + snap_h), layout="constrained")
+    sub = fig.subfigures(2, 1, height_ratios=[top_h, snap_h])
+    ax_d, ax_h = sub[0].subplots(1, 2)
+
+    # d(T) ------------------------------------------------------------------------------------
+    ax_d.plot(T, ser["spread"], "-", color="C0", lw=1.6, label="this run")
+    if np.isfinite(summ.get("d_max", np.nan)):
+        ax_d.plot(summ["T_d_max"], summ["d_max"], "o", color="C0", ms=5)
+        ax_d.annotate(
+            f"{summ['d_max']:.3f}",
+            (summ["T_d_max"], summ["d_max"]),
+            textcoords="offset points",
+            xytext=(4, 4),
+            fontsize=8,
+            color="C0",
+        )
+    if np.isfinite(summ.get("d_min", np.nan)):
+        ax_d.plot(summ["T_d_min"], summ["d_min"], "s", color="C0", ms=5)
+        ax_d.annotate(
+            f"{summ['d_min']:.3f}",
+            (summ["T_d_min"], summ["d_min"]),
+            textcoords="offset points",
+            xytext=(4, -11),
+            fontsize=8,
+            color="C0",
+        )
+    if is_validation_case(re, wi, beta):
+        for what, colour, label in (("d_max", "C3", "max spread"), ("d_min", "C2", "min width")):
+            for ls, (src, val) in zip(_LINESTYLES, LITERATURE[what].items(), strict=True):
+                ax_d.axhline(
+                    val, color=colour, ls=ls, lw=1.0, alpha=0.8, label=f"{label}: {src} {val:.3f}"
+                )
+    ax_d.set_xlabel(r"$T = tV/d_0$")
+    ax_d.set_ylabel(r"spreading width $d/d_0$")
+    ax_d.set_title("spreading width d(T) (largest cluster)")
+    ax_d.grid(alpha=0.3)
+    ax_d.legend(fontsize=7, loc="best")
+
+    # h(T) ------------------------------------------------------------------------------------
+    thr = float(summ.get("bounce_threshold", 0.5 * dx / d0))
+    ax_h.plot(T, ser["height"], "-", color="C1", lw=1.6, label="this run")
+    ax_h.axhline(
+        thr, color="0.4", ls=":", lw=1.0, label=rf"bounce threshold $\Delta x/2d_0$ = {thr:.3g}"
+    )
+    tc = summ.get("T_contact", np.nan)
+    if np.isfinite(tc):
+        ax_h.axvline(tc, color="0.6", ls="--", lw=0.8, label=f"first contact T = {tc:.2f}")
+        if np.isfinite(summ.get("T_h_max", np.nan)):
+            ax_h.plot(summ["T_h_max"], summ["h_max"], "o", color="C1", ms=5)
+    ax_h.set_xlabel(r"$T = tV/d_0$")
+    ax_h.set_ylabel(r"bounce height $h/d_0$")
+    bounce = "bounce" if summ.get("bounce") else "no bounce"
+    ax_h.set_title(f"bounce height h(T): h_max = {summ.get('h_max', float('nan')):.3g} ({bounce})")
+    ax_h.grid(alpha=0.3)
+    ax_h.legend(fontsize=7, loc="best")
+
+    # snapshots -------------------------------------------------------------------------------
+    val = par[stress]
+    sel = np.concatenate([val[k][np.isfinite(val[k])] for k in snaps]) if snaps else np.zeros(1)
+    lim = float(np.percentile(np.abs(sel), 99.0)) if sel.size else 1.0
+    lim = lim if lim > 0 else 1.0
+    lo = float(np.percentile(sel, 1.0)) if sel.size else 0.0
+    if lo < -0.05 * lim:
+        norm, cmap = colors.Normalize(-lim, lim), "RdBu_r"
+    else:
+        norm, cmap = colors.Normalize(min(lo, 0.0), lim), "viridis"
+
+    axs = np.atleast_1d(sub[1].subplots(1, max(len(snaps), 1), sharey=True))
+    sc = None
+    for ax, k in zip(axs, snaps, strict=False):
+        ax.set_xlim(-half, half)
+        ax.set_ylim(ybot, ytop)
+        ax.set_aspect("equal", adjustable="box")
+        ax.axhspan(ybot, 0.0, color="0.75", zorder=0)
+        ax.set_title(f"T = {T[k]:.2f}", fontsize=10)
+        ax.set_xlabel(r"$x/d_0$")
+        sc = ax.scatter(
+            x[k], y[k], c=val[k], s=1.0, norm=norm, cmap=cmap, linewidths=0, rasterized=True
+        )
+    axs[0].set_ylabel(r"$y/d_0$")
+    if sc is not None:
+        cb = sub[1].colorbar(sc, ax=list(axs), shrink=0.8, pad=0.01, extend="both")
+        cb.set_label(STRESS_LABELS[stress])
+    # marker size ≈ one particle area: needs the final axes size
+    fig.canvas.draw()
+    for ax in axs:
+        bbox = ax.get_window_extent()
+        pts_per_unit = bbox.width / (2 * half) * 72.0 / fig.dpi
+        for coll in ax.collections:
+            if hasattr(coll, "set_sizes") and coll.get_array() is not None:
+                coll.set_sizes([max((dx / d0 * pts_per_unit) ** 2, 0.05)])
+
+    prec = at.get("precision", "")
+    shifting = "shifting" if at.get("shifting", True) else "no shifting"
+    fig.suptitle(
+        rf"Oldroyd-B drop impact: Re = {re:g}, Wi = {wi:g}, $\beta$ = {beta:g}, "
+        rf"$\Delta x$ = {dx:g} m ($d_0/\Delta x$ = {d0 / dx:.0f}), {prec}, {shifting}, "
+        rf"$\Delta t$ = {float(at['dt']):.3g} s",
+        fontsize=11,
+    )
+    fig.savefig(png_path, dpi=dpi)
+    plt.close(fig)
+    return str(png_path)
