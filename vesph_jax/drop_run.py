@@ -1,8 +1,8 @@
 """High-level API for one drop-impact run: validate, build, choose Δt, simulate, diagnose.
 
-    >>> from vesph_jax.drop_run import RunOptions, run_drop
-    >>> res = run_drop(RunOptions(re=5, wi=1, beta=0.1, dx=4e-4, t_end=6))
-    >>> res.summary["d_max"]
+>>> from vesph_jax.drop_run import RunOptions, run_drop
+>>> res = run_drop(RunOptions(re=5, wi=1, beta=0.1, dx=4e-4, t_end=6))
+>>> res.summary["d_max"]
 """
 
 from __future__ import annotations
@@ -108,15 +108,21 @@ class RunOptions:
                 raise ValueError(f"{name} must be a finite number, got {v!r}")
         unknown = set(self.scene) - set(SCENE_CHOICES)
         if unknown:
-            raise ValueError(f"unknown scene key(s) {sorted(unknown)}; valid: {sorted(SCENE_CHOICES)}")
+            raise ValueError(
+                f"unknown scene key(s) {sorted(unknown)}; valid: {sorted(SCENE_CHOICES)}"
+            )
         unknown = set(self.solver) - set(SOLVER_CHOICES)
         if unknown:
-            raise ValueError(f"unknown solver key(s) {sorted(unknown)}; valid: {sorted(SOLVER_CHOICES)}")
+            raise ValueError(
+                f"unknown solver key(s) {sorted(unknown)}; valid: {sorted(SOLVER_CHOICES)}"
+            )
         self.drop().validate()
         if not self.t_end > 0:
             raise ValueError(f"t_end must be > 0 (units of d0/V), got {self.t_end!r}")
         if not 0 < self.save_every <= self.t_end:
-            raise ValueError(f"save_every must lie in (0, t_end = {self.t_end}], got {self.save_every!r}")
+            raise ValueError(
+                f"save_every must lie in (0, t_end = {self.t_end}], got {self.save_every!r}"
+            )
         if not self.v_bound_factor >= 1:
             raise ValueError(f"v_bound_factor must be >= 1, got {self.v_bound_factor!r}")
         if self.precision not in ("float32", "float64"):
@@ -125,8 +131,13 @@ class RunOptions:
             if self.dt not in ("auto", "paper"):
                 raise ValueError(f"dt must be 'auto', 'paper' or seconds > 0, got {self.dt!r}")
         elif not (isinstance(self.dt, (int, float)) and math.isfinite(self.dt) and self.dt > 0):
-            raise ValueError(f"dt must be 'auto', 'paper' or a finite number of seconds > 0, got {self.dt!r}")
-        if "shift_velocity" in self.solver and self.solver["shift_velocity"] not in ("absolute", "relative"):
+            raise ValueError(
+                f"dt must be 'auto', 'paper' or a finite number of seconds > 0, got {self.dt!r}"
+            )
+        if "shift_velocity" in self.solver and self.solver["shift_velocity"] not in (
+            "absolute",
+            "relative",
+        ):
             raise ValueError("shift_velocity must be 'absolute' or 'relative'")
         if "wall_stress" in self.solver and self.solver["wall_stress"] not in ("shepard", "zero"):
             raise ValueError("wall_stress must be 'shepard' or 'zero'")
@@ -176,7 +187,13 @@ def choose_dt(opts: RunOptions, scene: DropImpact, h: float) -> tuple[float, dic
     lam = scene.wi * scene.d0 / scene.v0
     v_bound = opts.v_bound_factor * scene.impact_speed
     dt_lim, active, limits = stable_dt(
-        h=h, rho0=scene.rho0, c=scene.c, eta0=eta0, beta=scene.beta, lam=lam, g=scene.g,
+        h=h,
+        rho0=scene.rho0,
+        c=scene.c,
+        eta0=eta0,
+        beta=scene.beta,
+        lam=lam,
+        g=scene.g,
         v_bound=v_bound,
     )
     info = {"limits": limits, "active_limit": active, "v_bound": v_bound, "policy": str(opts.dt)}
@@ -221,8 +238,13 @@ def run_drop(opts: RunOptions, progress=None) -> DropResult:
     sim = simulator_for(cfg, st0.n)
     t0 = time.perf_counter()
     res = sim.simulate(
-        st0, prm, dt=dt, steps_per_save=nsp, n_saves=n_saves,
-        v_bound=dt_info["v_bound"], chunk_saves=max(1, opts.chunk_steps // nsp) if opts.chunk_steps else None,
+        st0,
+        prm,
+        dt=dt,
+        steps_per_save=nsp,
+        n_saves=n_saves,
+        v_bound=dt_info["v_bound"],
+        chunk_saves=max(1, opts.chunk_steps // nsp) if opts.chunk_steps else None,
         progress=progress,
     )
     wall = time.perf_counter() - t0
@@ -252,10 +274,27 @@ def run_drop(opts: RunOptions, progress=None) -> DropResult:
         pass  # already in res.warnings via the in-run monitor
     dt_info.update(dt=dt, steps_per_save=nsp)
     return DropResult(
-        options=opts, scene=scene, T=T, spread=spread, height=height, cluster_size=sizes,
-        summary=summ, fields=res.fields, monitor=mon, dt=dt, dt_info=dt_info,
-        n_steps=res.n_steps, warnings=warnings, timing=timing, solver_config=cfg,
-        params={"eta0": eta0, "lam": lam, "eta_s": scene.beta * eta0, "eta_p": (1 - scene.beta) * eta0},
+        options=opts,
+        scene=scene,
+        T=T,
+        spread=spread,
+        height=height,
+        cluster_size=sizes,
+        summary=summ,
+        fields=res.fields,
+        monitor=mon,
+        dt=dt,
+        dt_info=dt_info,
+        n_steps=res.n_steps,
+        warnings=warnings,
+        timing=timing,
+        solver_config=cfg,
+        params={
+            "eta0": eta0,
+            "lam": lam,
+            "eta_s": scene.beta * eta0,
+            "eta_p": (1 - scene.beta) * eta0,
+        },
         energies=en,
     )
 

@@ -284,10 +284,26 @@ def pass_one(
     if detection:
         # (x_j − x_i) = −(dx, dy) on the i side; on the j side ∇_j W = −∇_i W and
         # (x_i − x_j) = (dx, dy), which gives the same sign for L.
-        cols_i += [m * w, vj * w, vj * gx, vj * gy,
-                   -vj * dx * gx, -vj * dx * gy, -vj * dy * gx, -vj * dy * gy]
-        cols_j += [m * w, vi * w, -vi * gx, -vi * gy,
-                   -vi * dx * gx, -vi * dx * gy, -vi * dy * gx, -vi * dy * gy]
+        cols_i += [
+            m * w,
+            vj * w,
+            vj * gx,
+            vj * gy,
+            -vj * dx * gx,
+            -vj * dx * gy,
+            -vj * dy * gx,
+            -vj * dy * gy,
+        ]
+        cols_j += [
+            m * w,
+            vi * w,
+            -vi * gx,
+            -vi * gy,
+            -vi * dx * gx,
+            -vi * dx * gy,
+            -vi * dy * gx,
+            -vi * dy * gy,
+        ]
     s = _scatter(n, pr.si, pr.sj, cols_i, cols_j)
     big = jnp.asarray(jnp.finfo(vx.dtype).max, vx.dtype)
     min_pair = jnp.min(jnp.where(pr.valid & pr.fj, pr.r, big))
@@ -296,14 +312,24 @@ def pass_one(
         extra = dict(
             rho_star=s[:, 5] + m * w0,
             conc=s[:, 6] + vol * w0,
-            gcx=s[:, 7], gcy=s[:, 8], lxx=s[:, 9], lxy=s[:, 10], lyx=s[:, 11], lyy=s[:, 12],
+            gcx=s[:, 7],
+            gcy=s[:, 8],
+            lxx=s[:, 9],
+            lxy=s[:, 10],
+            lyx=s[:, 11],
+            lyy=s[:, 12],
         )
     else:
         z = jnp.zeros((n,), vx.dtype)
         extra = dict(rho_star=z, conc=z, gcx=z, gcy=z, lxx=z, lxy=z, lyx=z, lyy=z)
     return PassOne(
-        drho=s[:, 0], kxx=s[:, 1], kxy=s[:, 2], kyx=s[:, 3], kyy=s[:, 4],
-        min_pair=min_pair, **extra,
+        drho=s[:, 0],
+        kxx=s[:, 1],
+        kxy=s[:, 2],
+        kyx=s[:, 3],
+        kyy=s[:, 4],
+        min_pair=min_pair,
+        **extra,
     )
 
 
@@ -576,4 +602,3 @@ __all__ = [
     "elastic_energy_density",
     "pressure",
 ]
-

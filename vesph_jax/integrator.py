@@ -268,8 +268,14 @@ def _checks(s: ParticleState, nbrs, rates: Rates, prm, cfg: SolverConfig, v_boun
     min_det = jnp.min(jnp.where(fluid, det, big))
     min_eig = jnp.min(jnp.where(fluid, eig, big))
     total = (
-        jnp.sum(s.x) + jnp.sum(s.y) + jnp.sum(s.vx) + jnp.sum(s.vy) + jnp.sum(s.rho)
-        + jnp.sum(s.txx) + jnp.sum(s.txy) + jnp.sum(s.tyy)
+        jnp.sum(s.x)
+        + jnp.sum(s.y)
+        + jnp.sum(s.vx)
+        + jnp.sum(s.vy)
+        + jnp.sum(s.rho)
+        + jnp.sum(s.txx)
+        + jnp.sum(s.txy)
+        + jnp.sum(s.tyy)
     )
     code = jnp.where(jnp.isfinite(total), 0, ERR_NONFINITE)
     code = code | jnp.where(min_det > 0, 0, ERR_CONFORMATION)
@@ -366,8 +372,16 @@ def rollout(
     def interval(carry, _):
         s, nb, m = carry
         s, nb, m, snap = save_interval(
-            s, nb, m, prm, cfg, dt, v_bound, steps_per_save,
-            static_steps=True, checkpoint=checkpoint,
+            s,
+            nb,
+            m,
+            prm,
+            cfg,
+            dt,
+            v_bound,
+            steps_per_save,
+            static_steps=True,
+            checkpoint=checkpoint,
         )
         return (s, nb, m), (m, snap)
 
@@ -381,8 +395,12 @@ def raise_if_failed(x, mons: Monitor):
     import equinox as eqx
 
     err = jnp.max(mons.err)
-    x = eqx.error_if(x, (err & ERR_OVERFLOW) != 0, "neighbour-list overflow inside a traced "
-                     "rollout: allocate the list with more capacity (size it with a forward run)")
+    x = eqx.error_if(
+        x,
+        (err & ERR_OVERFLOW) != 0,
+        "neighbour-list overflow inside a traced "
+        "rollout: allocate the list with more capacity (size it with a forward run)",
+    )
     x = eqx.error_if(x, (err & ERR_NONFINITE) != 0, "non-finite values in the rollout")
     x = eqx.error_if(x, (err & ERR_CONFORMATION) != 0, "det A <= 0 in the rollout")
     x = eqx.error_if(x, (err & ERR_LEFT_BOX) != 0, "a particle left the neighbour box")
@@ -427,7 +445,9 @@ class Simulator:
 
     # neighbour lists ------------------------------------------------------------------------
     def allocate(self, st: ParticleState, extra_capacity: int = 0):
-        return self.fns.allocate(list_positions(st.x, st.y, self.cfg), extra_capacity=extra_capacity)
+        return self.fns.allocate(
+            list_positions(st.x, st.y, self.cfg), extra_capacity=extra_capacity
+        )
 
     def _key(self, nbrs):
         return (nbrs.max_occupancy, nbrs.cell_list_capacity)
@@ -489,8 +509,12 @@ class Simulator:
     def _compiled_chunk(self, nbrs, n_intervals, args):
         """AOT-compiled chunk (compile time measured apart from run time)."""
         entry = self._template(nbrs)
-        key = ("compiled", n_intervals, jax.tree_util.tree_structure(args),
-               tuple((a.shape, a.dtype) for a in jax.tree_util.tree_leaves(args)))
+        key = (
+            "compiled",
+            n_intervals,
+            jax.tree_util.tree_structure(args),
+            tuple((a.shape, a.dtype) for a in jax.tree_util.tree_leaves(args)),
+        )
         if key in entry:
             return entry[key], 0.0
         t0 = time.perf_counter()
@@ -550,7 +574,9 @@ class Simulator:
                 reallocs += 1
                 if reallocs > max_reallocations:
                     raise SimulationError(
-                        err, int(new_mon.err_step), float(new_st.t),
+                        err,
+                        int(new_mon.err_step),
+                        float(new_st.t),
                         f"(after {max_reallocations} reallocations)",
                     )
                 old = nbrs.max_occupancy
@@ -592,7 +618,9 @@ class Simulator:
                 f"(max {monitor['vmax'].max():.4g} m/s)"
             )
         if warn & WARN_MACH:
-            warnings.append(f"Mach number above 0.1 (max {monitor['vmax'].max() / float(prm.c):.3f})")
+            warnings.append(
+                f"Mach number above 0.1 (max {monitor['vmax'].max() / float(prm.c):.3f})"
+            )
         return RunResult(
             t=t,
             fields=fields,

@@ -57,9 +57,7 @@ def fluid_params(
     dtype=None,
 ) -> FluidParams:
     """Build `FluidParams` with every leaf a 0-d array of `dtype` (default: JAX's float)."""
-    vals = dict(
-        rho0=rho0, c=c, eta0=eta0, beta=beta, lam=lam, gx=gx, gy=gy, shift_a=shift_a
-    )
+    vals = dict(rho0=rho0, c=c, eta0=eta0, beta=beta, lam=lam, gx=gx, gy=gy, shift_a=shift_a)
     return FluidParams(**{k: jnp.asarray(v, dtype=dtype) for k, v in vals.items()})
 
 

@@ -20,9 +20,7 @@ import math
 import numpy as np
 
 
-def stability_limits(
-    *, h, rho0, c, eta0, beta, lam, g, v_bound
-) -> dict[str, float]:
+def stability_limits(*, h, rho0, c, eta0, beta, lam, g, v_bound) -> dict[str, float]:
     """The individual limits [s]; `inf` where a mechanism is absent."""
     eta_s = beta * eta0
     eta_p = (1.0 - beta) * eta0
@@ -30,9 +28,7 @@ def stability_limits(
     mu = eta0 if lam <= 0 else eta_s
     lim["viscous"] = 0.125 * h * h * rho0 / mu if mu > 0 else math.inf
     if lam > 0 and eta_p > 0:
-        lim["polymer"] = max(
-            0.25 * h * math.sqrt(rho0 * lam / eta_p), 0.125 * h * h * rho0 / eta0
-        )
+        lim["polymer"] = max(0.25 * h * math.sqrt(rho0 * lam / eta_p), 0.125 * h * h * rho0 / eta0)
     else:
         lim["polymer"] = math.inf
     lim["body_force"] = 0.25 * math.sqrt(h / g) if g > 0 else math.inf

@@ -35,8 +35,15 @@ class PeriodicLayer:
 
     def params(self, dtype=None, *, lam=0.0, beta=1.0, gx=0.0, gy=None) -> FluidParams:
         return fluid_params(
-            rho0=self.rho0, c=self.c, eta0=self.eta, beta=beta, lam=lam, gx=gx,
-            gy=-self.g if gy is None else gy, shift_a=0.0, dtype=dtype,
+            rho0=self.rho0,
+            c=self.c,
+            eta0=self.eta,
+            beta=beta,
+            lam=lam,
+            gx=gx,
+            gy=-self.g if gy is None else gy,
+            shift_a=0.0,
+            dtype=dtype,
         )
 
     def build(self, dtype, **cfg_options) -> tuple[SolverConfig, ParticleState]:
@@ -52,13 +59,21 @@ class PeriodicLayer:
         wx, wyy = (a.ravel() for a in np.meshgrid(xs, wy, indexing="xy"))
         m = 4 * dx
         y0 = -self.wall_layers * dx - m
-        y1 = (ny + (self.wall_layers if self.top_wall else 0)) * dx + m + (0 if self.top_wall else 0.5 * self.depth)
+        y1 = (
+            (ny + (self.wall_layers if self.top_wall else 0)) * dx
+            + m
+            + (0 if self.top_wall else 0.5 * self.depth)
+        )
         opts = dict(free_surface=False, shifting=False)
         opts.update(cfg_options)
         cfg = SolverConfig(
-            dx=dx, n_fluid=int(fx.size),
-            n_wall=int(wx.size), box=(nx * dx, y1 - y0), origin=(0.0, y0),
-            periodic_x=True, **opts,
+            dx=dx,
+            n_fluid=int(fx.size),
+            n_wall=int(wx.size),
+            box=(nx * dx, y1 - y0),
+            origin=(0.0, y0),
+            periodic_x=True,
+            **opts,
         )
         x = np.concatenate([fx, wx])
         y = np.concatenate([fy, wyy])
