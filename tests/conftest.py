@@ -32,16 +32,47 @@ def square_lattice(n, dx):
     return gx.ravel(), gy.ravel()
 
 
-@pytest.fixture(scope="session")
-def hydrostatic_layer():
-    """The spec §8 hydrostatic layer (dx = 1 mm, H = 20 mm, c = 10 m/s): scene, config, initial
-    state, parameters, a compiled `Simulator` and the stable Δt (shared by every test using it)."""
+class _LayerCache:
+    """Hydrostatic layers of spec §8 (Δx = 1 mm, H = 20 mm, c = 10 m/s, η = 1 Pa·s, λ₁ = 0),
+    one compiled `Simulator` per set of `SolverConfig` options, shared across tests."""
+
     scene = PeriodicLayer(dx=1e-3, width=0.02, depth=0.02, c=10.0, eta=1.0)
-    cfg, st0 = scene.build(jnp.float64)
-    prm = scene.params(jnp.float64)
-    sim = Simulator(cfg, st0.n)
-    dt, active, _ = timestep.stable_dt(
-        h=cfg.h, rho0=scene.rho0, c=scene.c, eta0=scene.eta, beta=1.0, lam=0.0,
-        g=scene.g, v_bound=0.1,
-    )
-    return dict(scene=scene, cfg=cfg, st0=st0, prm=prm, sim=sim, dt=dt, active=active)
+
+    def __init__(self):
+        self._cache = {}
+
+    def __call__(self, **cfg_options):
+        key = tuple(sorted(cfg_options.items()))
+        if key not in self._cache:
+            sc = self.scene
+            cfg, st0 = sc.build(jnp.float64, **cfg_options)
+            prm = sc.params(jnp.float64)
+            v_bound = float(np.sqrt(sc.g * sc.depth))  # a-priori bound: the layer stays at rest
+            dt, active, _ = timestep.stable_dt(
+                h=cfg.h,
+                rho0=sc.rho0,
+                c=sc.c,
+                eta0=sc.eta,
+                beta=1.0,
+                lam=0.0,
+                g=sc.g,
+                v_bound=v_bound,
+            )
+            self._cache[key] = dict(
+                scene=sc,
+                cfg=cfg,
+                st0=st0,
+                prm=prm,
+                sim=Simulator(cfg, st0.n),
+                dt=dt,
+                active=active,
+                v_bound=v_bound,
+            )
+        return self._cache[key]
+
+
+@pytest.fixture(scope="session")
+def layer_simulator():
+    """Factory: `layer_simulator(**cfg_options)` → dict(scene, cfg, st0, prm, sim, dt, active,
+    v_bound) for the spec §8 hydrostatic layer; compiled simulators are shared by the session."""
+    return _LayerCache()

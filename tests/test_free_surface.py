@@ -64,8 +64,13 @@ def test_lattice_disc(ratio):
     n = fx.size
     half = 0.5 * D0 + 6 * dx
     cfg = SolverConfig(
-        dx=dx, n_fluid=n, n_wall=0, box=(2 * half, 2 * half), origin=(-half, -half),
-        free_surface=True, shifting=False,
+        dx=dx,
+        n_fluid=n,
+        n_wall=0,
+        box=(2 * half, 2 * half),
+        origin=(-half, -half),
+        free_surface=True,
+        shifting=False,
     )
     z = np.zeros(n)
     st = make_state(fx, fy, z, z, np.full(n, 1000.0), dtype=jnp.float64)

@@ -24,8 +24,12 @@ H_VALUES = [1.0, 1.5e-3, 6e-4]
 def test_kernel_integrates_to_one_radial(h):
     # ∫_{R²} W dA = 2π ∫_0^{2h} W(r) r dr = 1 (normalisation, Monaghan & Lattanzio 1985)
     val, err = integrate.quad(
-        lambda r: 2.0 * math.pi * r * float(cubic_w(r, h)), 0.0, 3.0 * h, points=[h, 2.0 * h],
-        epsabs=1e-14, epsrel=1e-12,
+        lambda r: 2.0 * math.pi * r * float(cubic_w(r, h)),
+        0.0,
+        3.0 * h,
+        points=[h, 2.0 * h],
+        epsabs=1e-14,
+        epsrel=1e-12,
     )
     assert abs(val - 1.0) < 1e-10, val
 

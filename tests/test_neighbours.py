@@ -120,7 +120,11 @@ def test_periodic_pairs_across_boundary(scene):
     across = [(i, j) for i, j in got if abs(x[i] - x[j]) > 0.5 * cfg.box[0]]
     if cfg.periodic_x:
         # a row of ~NYF fluid particles on each side, 3 columns deep: many pairs wrap
-        want = {p for p in brute_pairs(x, y, cfg, cfg.r_cut) if abs(x[p[0]] - x[p[1]]) > 0.5 * cfg.box[0]}
+        want = {
+            p
+            for p in brute_pairs(x, y, cfg, cfg.r_cut)
+            if abs(x[p[0]] - x[p[1]]) > 0.5 * cfg.box[0]
+        }
         assert len(want) > 3 * NYF
         assert want <= set(across)
         # fluid–wall pairs across the boundary too

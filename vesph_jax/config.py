@@ -47,6 +47,8 @@ class SolverConfig:
             pressures behind it pair particles.
         wall_continuity: velocity of a wall neighbour in the continuity equation: "ghost" (v_g,
             spec §3 [choice]) or "wall" (the wall's own velocity, as in Adami et al. 2012).
+        gradient_correction: use the kernel-gradient-corrected velocity gradient k B in the
+            constitutive law (`equations.correct_velocity_gradient`).
         n_wall: number of wall particles (they follow the fluid particles).
         wall_pairs_per_particle: static size of the fluid–wall pair window per wall particle
             (a wall particle of the top layer has 15 fluid neighbours on an undisturbed lattice).
@@ -75,6 +77,7 @@ class SolverConfig:
     wall_pairs_per_particle: float = 15.0
     density_diffusion: float = 0.1
     wall_continuity: str = "ghost"
+    gradient_correction: bool = False
 
     def __post_init__(self):
         if self.shift_velocity not in SHIFT_VELOCITY:

@@ -47,6 +47,9 @@ SOLVER_CHOICES = {
     "skin": float,
     "capacity_multiplier": float,
     "h_factor": float,
+    "wall_continuity": str,
+    "density_diffusion": float,
+    "gradient_correction": bool,
 }
 #: Scene [choice] items settable with `--set KEY=VALUE` (DropImpact fields).
 SCENE_CHOICES = {
@@ -139,6 +142,11 @@ class RunOptions:
             "relative",
         ):
             raise ValueError("shift_velocity must be 'absolute' or 'relative'")
+        if "wall_continuity" in self.solver and self.solver["wall_continuity"] not in (
+            "ghost",
+            "wall",
+        ):
+            raise ValueError("wall_continuity must be 'ghost' or 'wall'")
         if "wall_stress" in self.solver and self.solver["wall_stress"] not in ("shepard", "zero"):
             raise ValueError("wall_stress must be 'shepard' or 'zero'")
 

@@ -333,6 +333,34 @@ def pass_one(
     )
 
 
+def correct_velocity_gradient(p1: PassOne, min_eig: float = 0.2) -> PassOne:
+    """Kernel-gradient-corrected velocity gradient k̃ = k B, B = L⁻¹ (Bonet & Lok 1999).
+
+    Exact for linear velocity fields; restores the gradient in truncated supports (free surface),
+    where the uncorrected sum underestimates it. Where L is near-singular (min eigenvalue ≤
+    `min_eig`, e.g. isolated particles) the uncorrected k is kept.
+    """
+    lxx, lxy, lyx, lyy = p1.lxx, p1.lxy, p1.lyx, p1.lyy
+    tr = 0.5 * (lxx + lyy)
+    det = lxx * lyy - lxy * lyx
+    disc = tr * tr - det
+    pos = disc > 0
+    lam_min = tr - jnp.sqrt(jnp.where(pos, disc, 1.0)) * pos
+    ok = (lam_min > min_eig) & (det > 0)
+    d = jnp.where(ok, det, 1.0)
+    bxx, bxy, byx, byy = lyy / d, -lxy / d, -lyx / d, lxx / d
+    kxx = p1.kxx * bxx + p1.kxy * byx
+    kxy = p1.kxx * bxy + p1.kxy * byy
+    kyx = p1.kyx * bxx + p1.kyy * byx
+    kyy = p1.kyx * bxy + p1.kyy * byy
+    return p1._replace(
+        kxx=jnp.where(ok, kxx, p1.kxx),
+        kxy=jnp.where(ok, kxy, p1.kxy),
+        kyx=jnp.where(ok, kyx, p1.kyx),
+        kyy=jnp.where(ok, kyy, p1.kyy),
+    )
+
+
 # --------------------------------------------------------------------------------------------
 # free-surface normals (between the passes)
 # --------------------------------------------------------------------------------------------

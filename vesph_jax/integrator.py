@@ -123,8 +123,10 @@ def evaluate(st: ParticleState, idx, prm: FluidParams, cfg: SolverConfig, dt) ->
     win, ok = eq.wall_window(idx, cfg, n, cfg.wall_pair_capacity)
     wp = eq.pair_geometry(st.x, st.y, win, cfg)
     wv = eq.wall_velocity(wp, st.vx, st.vy, cfg)
-    detection = cfg.free_surface or cfg.shifting
+    detection = cfg.free_surface or cfg.shifting or cfg.gradient_correction
     p1 = eq.pass_one(pr, wv.vx, wv.vy, st.rho, prm, cfg, detection=detection)
+    if cfg.gradient_correction:
+        p1 = eq.correct_velocity_gradient(p1)
     rho = jnp.where(fluid, st.rho + dt * p1.drho, prm.rho0)
     txx, txy, tyy = eq.oldroyd_b_update(
         st.txx, st.txy, st.tyy, p1.kxx, p1.kxy, p1.kyx, p1.kyy, dt, prm
