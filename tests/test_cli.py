@@ -37,7 +37,9 @@ def test_bad_input_refused(args, needle, capsys):
 def test_unknown_flag_one_line_no_traceback():
     p = subprocess.run(
         [sys.executable, "-m", "vesph_jax.cli", "run", "--bogus"],
-        capture_output=True, text=True, timeout=120,
+        capture_output=True,
+        text=True,
+        timeout=120,
     )
     assert p.returncode == 2
     assert "Traceback" not in p.stderr

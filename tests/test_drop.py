@@ -78,7 +78,13 @@ def test_no_recompile_for_new_parameters(drop_sim):
 def _rollout_fn(cfg, sc, nbrs, steps, n_saves):
     def f(prm, st):
         _, _, mons, snaps = integrator.rollout(
-            st, nbrs, prm, cfg, DT, steps_per_save=steps, n_saves=n_saves,
+            st,
+            nbrs,
+            prm,
+            cfg,
+            DT,
+            steps_per_save=steps,
+            n_saves=n_saves,
             v_bound=1.5 * sc.impact_speed,
         )
         return mons, snaps

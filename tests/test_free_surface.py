@@ -3,8 +3,8 @@ and scan test) through `integrator.evaluate` (pass 1 + surface normals + pass 2)
 
 The test is the spec's own: on a lattice disc (d₀/Δx = 25, 50, 80) every particle that lacks one
 of its 4 lattice neighbours is flagged and no particle that has all 8 is flagged. Particles with
-all 4 but not all 8 (the staircase corners) may go either way. Marrone, Colagrossi, Le Touzé &
-Graziani, J. Comput. Phys. 229 (2010) 3652, §3 state the same property of the scan test.
+all 4 but not all 8 (the staircase corners) may go either way. The detection algorithm is
+Marrone, Colagrossi, Le Touzé & Graziani, J. Comput. Phys. 229 (2010) 3652.
 
 A second check (spec §3): with wall particles taking part in the sums, fluid particles resting
 on the wall are not surface particles, and the top row of a flat layer is.

@@ -1,5 +1,6 @@
 """Hydrostatic rest of a fluid layer on the wall (physics-spec §3 and §8): the first check of the
-wall model (Adami, Hu & Adams, J. Comput. Phys. 231 (2012) 7057, §4.1 runs the same test).
+wall model (Adami, Hu & Adams, J. Comput. Phys. 231 (2012) 7057, validate their wall with a
+hydrostatic tank).
 
 A layer of depth H = 20 mm (20 particle rows, Δx = 1 mm), periodic in x, on a 3-layer dummy-
 particle wall under gravity, started from the hydrostatic density ρ = ρ₀ + ρ₀ g (H − y)/c², must
@@ -8,11 +9,11 @@ stay at rest: p = c²(ρ − ρ₀) within 2 % of ρ₀ g (H − y) (relative to
 
 The pressure check leaves out the rows within 2h = 3Δx of the free surface: there the kernel
 support is truncated, the SPH pressure gradient is one-sided and those rows settle to a slightly
-different spacing (the top row rises by ~0.01Δx and its p sits ~1.5 % of ρ₀gH above hydrostatic),
+different spacing (the top row rises by ~0.01Δx and its p sits 1.4–2 % of ρ₀gH above hydrostatic),
 a known free-surface property of SPH (Colagrossi, Antuono & Le Touzé, Phys. Rev. E 79 (2009)
 056701) and not a wall error. The velocity bound applies to every fluid particle.
 
-The run is 0.2 s (≈ 5400 steps at the acoustic Δt of `timestep.stable_dt`), about 15 acoustic
+The run is 0.2 s (≈ 5400 steps at the acoustic Δt of `timestep.stable_dt`), about 25 acoustic
 periods 4H/c of the layer, long enough that a steady drift (e.g. the layer sinking into the wall)
 exceeds the tolerance rather than hiding in the start-up transient.
 """

@@ -274,8 +274,11 @@ def pass_one(
     cont_i = cont_j = cont
     if cfg.density_diffusion > 0:
         # Molteni & Colagrossi (2009) δ-SPH diffusion, fluid–fluid pairs only:
-        # δ h c Σ_j 2 (ρ_j − ρ_i) (x_j − x_i)·∇_i W_ij / r² V_j
-        dd = cfg.density_diffusion * cfg.h * prm.c * 2.0 * (rho[j] - rho[i]) * (-pr.dwr)
+        # δ h c Σ_j 2 (ρ_j − ρ_i − Δρ^H_ji) (x_j − x_i)·∇_i W_ij / r² V_j
+        # the hydrostatic part ρ₀ g·(x_j − x_i)/c² is not diffused (Fourtakas et al. 2019),
+        # otherwise a layer at rest sinks into the wall
+        drho_h = -prm.rho0 * (prm.gx * dx + prm.gy * dy) / (prm.c * prm.c)
+        dd = cfg.density_diffusion * cfg.h * prm.c * 2.0 * (rho[j] - rho[i] - drho_h) * (-pr.dwr)
         dd = jnp.where(pr.fj, dd / (pr.r * pr.r), 0.0)
         cont_i = cont + dd * vj
         cont_j = cont - dd * vi

@@ -1,0 +1,57 @@
+import sys, jax, jax.numpy as jnp, numpy as np
+
+jax.config.update("jax_enable_x64", True)
+from vesph_jax.scenes.layer import PeriodicLayer
+from vesph_jax.integrator import Simulator
+from vesph_jax.timestep import stable_dt
+
+L = 0.01
+nres = int(sys.argv[1])
+dx = L / nres
+E = 0.25
+beta = 1 / 9
+eta0 = 1.0
+rho = 1000.0
+lam = E * rho * L * L / eta0
+nu = eta0 / rho
+F = 1.2
+ubar = F * L * L / (12 * nu)
+lay = PeriodicLayer(dx=dx, width=L / 2, depth=L, c=1.0, eta=eta0, top_wall=True, g=0.0)
+cfg, st = lay.build(jnp.float64, **eval(sys.argv[2]))
+prm = lay.params(jnp.float64, lam=lam, beta=beta, gx=F, gy=0.0)
+dt, act, lim = stable_dt(
+    h=cfg.h, rho0=rho, c=1.0, eta0=eta0, beta=beta, lam=lam, g=0.0, v_bound=0.1
+)
+nsave = 20
+tend = 10 * lam
+nsp = int(np.ceil(tend / nsave / dt))
+dt = tend / nsave / nsp
+print("N", cfg.n_fluid, "dt", dt, act, "steps", nsp * nsave)
+sim = Simulator(cfg, st.n)
+res = sim.simulate(st, prm, dt=dt, steps_per_save=nsp, n_saves=nsave, v_bound=0.1)
+
+
+# Waters-King series
+def wk(y, t):
+    u = F / (2 * nu) * y * (L - y)
+    tt = t / lam
+    for k in range(1, 200):
+        N = (2 * k - 1) * np.pi
+        a = 1 + beta * E * N * N
+        b = np.sqrt(complex(a * a - 4 * E * N * N))
+        g = 1 - (2 - beta) * E * N * N
+        term = 0.5 * (
+            (1 + g / b) * np.exp((b - a) * tt / 2) + (1 - g / b) * np.exp(-(b + a) * tt / 2)
+        )
+        u = u - 4 * F * L * L / (nu * N**3) * np.sin(N * y / L) * term.real
+    return u
+
+
+f = res.fields
+for k in range(0, nsave + 1, 2):
+    y = f["y"][k]
+    u = f["vx"][k]
+    c = np.abs(y - L / 2) < 0.6 * dx
+    print(
+        f"t/lam={res.t[k] / lam:5.2f} u_c/ubar={u[c].mean() / ubar:.4f} series={wk(L / 2, res.t[k]) / ubar:.4f}"
+    )

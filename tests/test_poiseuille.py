@@ -1,0 +1,71 @@
+"""Start-up planar Poiseuille flow (physics-spec §8): the series, then the SPH channel against it."""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from vesph_jax.analytic import newtonian_poiseuille, waters_king
+from vesph_jax.integrator import Simulator
+from vesph_jax.scenes.layer import PeriodicLayer
+from vesph_jax.timestep import stable_dt
+
+
+def test_waters_king_series_values():
+    """Half-gap E_h = 4E = 1, β = 1/9: centreline u/ū∞ from physics-spec §8."""
+    L, nu0 = 1.0, 1.0
+    lam = 0.25 * L * L / nu0  # E = ν₀λ₁/L² = 0.25
+    F = 1.0
+    ubar = F * L * L / (12 * nu0)
+    ref = {0.5: 1.4896, 1: 2.4662, 2: 2.0580, 3: 1.3214, 5: 1.5237, 10: 1.5039}
+    for tt, val in ref.items():
+        u = waters_king(0.5 * L, tt * lam, F=F, L=L, nu0=nu0, lam=lam, beta=1 / 9)
+        assert abs(u / ubar - val) < 1e-3, (tt, u / ubar, val)
+
+
+def test_newtonian_limit_of_series():
+    """Waters–King with λ₁ → 0 tends to the Newtonian (Morris) series."""
+    L, nu, F = 1.0, 1.0, 1.0
+    y = np.linspace(0.05, 0.95, 7)
+    for t in (0.01, 0.05, 0.2):
+        a = waters_king(y, t, F=F, L=L, nu0=nu, lam=1e-6, beta=0.5)
+        b = newtonian_poiseuille(y, t, F=F, L=L, nu=nu)
+        np.testing.assert_allclose(a, b, atol=2e-4 * F * L * L / nu)
+
+
+def _channel(nres, lam, beta, n_saves=10):
+    L, eta0, rho, c = 0.01, 1.0, 1000.0, 1.0
+    dx = L / nres
+    F = 1.2
+    lay = PeriodicLayer(dx=dx, width=4 * dx * 2, depth=L, c=c, eta=eta0, top_wall=True, g=0.0)
+    cfg, st = lay.build(jnp.float64)
+    prm = lay.params(jnp.float64, lam=lam, beta=beta, gx=F, gy=0.0)
+    dt, _, _ = stable_dt(h=cfg.h, rho0=rho, c=c, eta0=eta0, beta=beta, lam=lam, g=0.0, v_bound=0.1)
+    t_end = 10 * lam if lam > 0 else 0.1
+    nsp = int(np.ceil(t_end / n_saves / dt))
+    dt = t_end / n_saves / nsp
+    res = Simulator(cfg, st.n).simulate(
+        st, prm, dt=dt, steps_per_save=nsp, n_saves=n_saves, v_bound=0.1
+    )
+    return res, dict(F=F, L=L, nu0=eta0 / rho, dx=dx)
+
+
+@pytest.mark.slow
+def test_oldroyd_b_channel_centreline():
+    """E = 0.25, β = 1/9, L/Δx = 20: centreline within 4 % of ū∞ over t ≤ 10λ₁ (measured: max 3.4 % at t ≈ 3λ₁;
+    benchmarks/poiseuille_check.py gives 2 % at L/Δx = 20)."""
+    lam = 0.25 * 1000 * 0.01**2 / 1.0
+    res, p = _channel(20, lam, 1 / 9)
+    ubar = p["F"] * p["L"] ** 2 / (12 * p["nu0"])
+    for k in range(1, len(res.t)):
+        y, u = res.fields["y"][k], res.fields["vx"][k]
+        c = np.abs(y - p["L"] / 2) < 0.6 * p["dx"]
+        ref = waters_king(
+            p["L"] / 2, res.t[k], F=p["F"], L=p["L"], nu0=p["nu0"], lam=lam, beta=1 / 9
+        )
+        assert abs(u[c].mean() - ref) < 0.04 * ubar, (
+            res.t[k] / lam,
+            u[c].mean() / ubar,
+            ref / ubar,
+        )
