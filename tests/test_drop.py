@@ -133,3 +133,19 @@ def test_grad_matches_central_difference():
         e = jnp.zeros(2).at[k].set(eps)
         fd = (lj(x0 + e) - lj(x0 - e)) / (2 * eps)
         assert abs(float(g[k]) - float(fd)) <= 1e-4 * abs(float(fd)) + 1e-12, (k, g, fd)
+
+
+def test_overflow_reallocates_and_redoes_the_chunk():
+    """A list allocated with no spare capacity overflows when the drop hits the wall (new
+    fluid–wall pairs); the driver must reallocate and redo the chunk, giving the same result as a
+    run that never overflowed."""
+    sc = _scene()
+    out = {}
+    for mult in (1.0, 2.0):
+        cfg, st = sc.build(jnp.float64, capacity_multiplier=mult)
+        sim = integrator.Simulator(cfg, st.n)
+        out[mult] = _run(sim, sc, st, sc.params(jnp.float64), n_saves=3)
+    assert out[1.0].reallocations >= 1
+    assert out[2.0].reallocations == 0
+    for k in ("x", "y", "vx", "vy", "rho", "txx"):
+        np.testing.assert_allclose(out[1.0].fields[k], out[2.0].fields[k], rtol=1e-9, atol=1e-9)

@@ -152,7 +152,11 @@ class RunOptions:
 
 
 #: Solver defaults of the drop scene that differ from `SolverConfig`'s.
-DROP_SOLVER_DEFAULTS = {"shift_velocity": "relative"}
+DROP_SOLVER_DEFAULTS = {
+    "shift_velocity": "relative",
+    "wall_continuity": "wall",
+    "artificial_stress": True,
+}
 
 
 @dataclasses.dataclass
