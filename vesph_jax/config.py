@@ -49,6 +49,7 @@ class SolverConfig:
             spec §3 [choice]) or "wall" (the wall's own velocity, as in Adami et al. 2012).
         gradient_correction: use the kernel-gradient-corrected velocity gradient k B in the
             constitutive law (`equations.correct_velocity_gradient`).
+        artificial_viscosity: α of Monaghan (1992)'s artificial viscosity (0: off) [choice].
         n_wall: number of wall particles (they follow the fluid particles).
         wall_pairs_per_particle: static size of the fluid–wall pair window per wall particle
             (a wall particle of the top layer has 15 fluid neighbours on an undisturbed lattice).
@@ -78,6 +79,7 @@ class SolverConfig:
     density_diffusion: float = 0.1
     wall_continuity: str = "ghost"
     gradient_correction: bool = False
+    artificial_viscosity: float = 0.0
 
     def __post_init__(self):
         if self.shift_velocity not in SHIFT_VELOCITY:

@@ -50,6 +50,7 @@ SOLVER_CHOICES = {
     "wall_continuity": str,
     "density_diffusion": float,
     "gradient_correction": bool,
+    "artificial_viscosity": float,
 }
 #: Scene [choice] items settable with `--set KEY=VALUE` (DropImpact fields).
 SCENE_CHOICES = {

@@ -489,6 +489,22 @@ def pass_two(
     fx = axx * gx + axy * gy
     fy = axy * gx + ayy * gy
     visc = (2.0 * mu) * pr.dwr / (mg.rho[i] * mg.rho[j] * (pr.r * pr.r + 0.01 * cfg.h * cfg.h))
+    if cfg.artificial_viscosity > 0:
+        # Monaghan (1992) artificial viscosity for approaching pairs:
+        # −Σ_j m_j Π_ij ∇_i W_ij, Π_ij = −α c h (v_ij·x_ij) / (ρ̄_ij (r² + 0.01h²)) when v_ij·x_ij < 0
+        vdotx = dvx * pr.dx + dvy * pr.dy
+        rho_bar = 0.5 * (mg.rho[i] + mg.rho[j])
+        pi_ij = jnp.where(
+            vdotx < 0,
+            -cfg.artificial_viscosity
+            * prm.c
+            * cfg.h
+            * vdotx
+            / (rho_bar * (pr.r * pr.r + 0.01 * cfg.h * cfg.h)),
+            0.0,
+        )
+        fx = fx - pi_ij * gx
+        fy = fy - pi_ij * gy
     fx = m * (fx + visc * dvx)
     fy = m * (fy + visc * dvy)
     cols_i = [fx, fy]
