@@ -1,8 +1,21 @@
-import sys, jax, jax.numpy as jnp, numpy as np
+"""Start-up Oldroyd-B Poiseuille flow in the SPH channel against the Waters-King series.
+
+    python benchmarks/poiseuille_check.py 20 "dict()"
+
+(arguments: particles across the gap L/dx, SolverConfig overrides). Prints the centreline velocity
+over t <= 10 lambda against the series (physics-spec section 8: E = 0.25, beta = 1/9).
+"""
+
+# ruff: noqa: E402
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
 
 jax.config.update("jax_enable_x64", True)
-from vesph_jax.scenes.layer import PeriodicLayer
 from vesph_jax.integrator import Simulator
+from vesph_jax.scenes.layer import PeriodicLayer
 from vesph_jax.timestep import stable_dt
 
 L = 0.01
