@@ -6,7 +6,6 @@
 over t <= 10 lambda against the series (physics-spec section 8: E = 0.25, beta = 1/9).
 """
 
-# ruff: noqa: E402
 import sys
 
 import jax
@@ -14,9 +13,9 @@ import jax.numpy as jnp
 import numpy as np
 
 jax.config.update("jax_enable_x64", True)
-from vesph_jax.integrator import Simulator
-from vesph_jax.scenes.layer import PeriodicLayer
-from vesph_jax.timestep import stable_dt
+from vesph_jax.integrator import Simulator  # noqa: E402
+from vesph_jax.scenes.layer import PeriodicLayer  # noqa: E402
+from vesph_jax.timestep import stable_dt  # noqa: E402
 
 L = 0.01
 nres = int(sys.argv[1])
