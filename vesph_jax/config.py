@@ -11,6 +11,7 @@ import dataclasses
 SHIFT_VELOCITY = ("absolute", "relative")
 WALL_STRESS = ("shepard", "zero")
 WALL_CONTINUITY = ("ghost", "wall")
+WALL_NORMAL_GHOST = ("mirror", "free")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -50,6 +51,11 @@ class SolverConfig:
         gradient_correction: use the kernel-gradient-corrected velocity gradient k B in the
             constitutive law (`equations.correct_velocity_gradient`).
         artificial_viscosity: α of Monaghan (1992)'s artificial viscosity (0: off) [choice].
+        wall_suction: allow negative extrapolated wall pressure (Adami et al. 2012 as is);
+            False clamps p_w ≥ 0 so that the fluid can leave the wall [choice].
+        wall_normal_ghost: normal component of the ghost velocity of a (horizontal) wall:
+            "mirror" (v_g = −ṽ, Adami et al. 2012) or "free" (v_g,n = +ṽ_n: no viscous coupling
+            normal to the wall) [choice].
         n_wall: number of wall particles (they follow the fluid particles).
         wall_pairs_per_particle: static size of the fluid–wall pair window per wall particle
             (a wall particle of the top layer has 15 fluid neighbours on an undisturbed lattice).
@@ -80,6 +86,8 @@ class SolverConfig:
     wall_continuity: str = "ghost"
     gradient_correction: bool = False
     artificial_viscosity: float = 0.0
+    wall_suction: bool = True
+    wall_normal_ghost: str = "mirror"
 
     def __post_init__(self):
         if self.shift_velocity not in SHIFT_VELOCITY:
@@ -91,6 +99,10 @@ class SolverConfig:
         if self.wall_continuity not in WALL_CONTINUITY:
             raise ValueError(
                 f"wall_continuity must be one of {WALL_CONTINUITY}, got {self.wall_continuity!r}"
+            )
+        if self.wall_normal_ghost not in WALL_NORMAL_GHOST:
+            raise ValueError(
+                f"wall_normal_ghost must be one of {WALL_NORMAL_GHOST}, got {self.wall_normal_ghost!r}"
             )
         if not self.dx > 0:
             raise ValueError(f"dx must be > 0, got {self.dx}")

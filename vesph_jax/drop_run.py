@@ -51,6 +51,8 @@ SOLVER_CHOICES = {
     "density_diffusion": float,
     "gradient_correction": bool,
     "artificial_viscosity": float,
+    "wall_suction": bool,
+    "wall_normal_ghost": str,
 }
 #: Scene [choice] items settable with `--set KEY=VALUE` (DropImpact fields).
 SCENE_CHOICES = {
@@ -148,15 +150,27 @@ class RunOptions:
             "wall",
         ):
             raise ValueError("wall_continuity must be 'ghost' or 'wall'")
+        if "wall_normal_ghost" in self.solver and self.solver["wall_normal_ghost"] not in (
+            "mirror",
+            "free",
+        ):
+            raise ValueError("wall_normal_ghost must be 'mirror' or 'free'")
         if "wall_stress" in self.solver and self.solver["wall_stress"] not in ("shepard", "zero"):
             raise ValueError("wall_stress must be 'shepard' or 'zero'")
 
 
 #: Solver defaults of the drop scene that differ from `SolverConfig`'s.
+#: Measured on the validation case at dx = 4e-4 m (benchmarks/results/README.md): with the
+#: spec's own choices (ghost velocity in continuity, no artificial stress) the run fails at
+#: T ≈ 3 (a particle flies out of the box); with artificial stress and the wall's velocity in
+#: continuity it completes but d_max = 2.80 at c = 12.5 (2.44 at c = 25, 2.40 at c = 50: the
+#: excess is the compressible impact); Monaghan artificial viscosity α = 0.1 gives 2.385 at
+#: c = 12.5.
 DROP_SOLVER_DEFAULTS = {
     "shift_velocity": "relative",
     "wall_continuity": "wall",
     "artificial_stress": True,
+    "artificial_viscosity": 0.1,
 }
 
 

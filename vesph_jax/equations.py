@@ -167,6 +167,11 @@ def wall_velocity(wp: Pairs, vx, vy, cfg: SolverConfig) -> WallVelocity:
     is_fluid = jnp.arange(n) < cfg.n_fluid
     gx = -jnp.where(near, s[:, 1] / den, 0.0)
     gy = -jnp.where(near, s[:, 2] / den, 0.0)
+    if cfg.wall_normal_ghost == "free":
+        # walls are horizontal (normal along y): no-slip for the tangential component only, the
+        # normal component is not reflected, so the viscous term does not hold a separating
+        # fluid on the wall [choice]
+        gy = -gy
     return WallVelocity(
         wsum=wsum, near=near, vx=jnp.where(is_fluid, vx, gx), vy=jnp.where(is_fluid, vy, gy)
     )
@@ -207,6 +212,9 @@ def wall_pressure(
         return jnp.where(wv.near, col / den, 0.0)
 
     p_w = shep(s[:, 0])
+    if not cfg.wall_suction:
+        # no tension at the wall: fluid can separate from it (bouncing) [choice]
+        p_w = jnp.maximum(p_w, 0.0)
     is_fluid = jnp.arange(n) < cfg.n_fluid
     if cfg.wall_stress == "shepard":
         twxx, twxy, twyy = shep(s[:, 1]), shep(s[:, 2]), shep(s[:, 3])
