@@ -149,3 +149,23 @@ def test_overflow_reallocates_and_redoes_the_chunk():
     assert out[2.0].reallocations == 0
     for k in ("x", "y", "vx", "vy", "rho", "txx"):
         np.testing.assert_allclose(out[1.0].fields[k], out[2.0].fields[k], rtol=1e-9, atol=1e-9)
+
+
+def test_overflow_inside_traced_rollout_is_loud():
+    """A traced rollout cannot reallocate: overflow must raise, not continue with dropped pairs."""
+    sc = _scene()
+    cfg, st = sc.build(jnp.float64, capacity_multiplier=1.0)
+    sim = integrator.Simulator(cfg, st.n)
+    nbrs = sim.allocate(st)
+    prm = sc.params(jnp.float64)
+    st0 = integrator.initialise(st, nbrs, prm, cfg)
+
+    @jax.jit
+    def f(prm):
+        _, _, mons, snaps = integrator.rollout(
+            st0, nbrs, prm, cfg, DT, steps_per_save=25, n_saves=3, v_bound=1.5 * sc.impact_speed
+        )
+        return integrator.raise_if_failed(snaps["y"], mons)
+
+    with pytest.raises(Exception, match="overflow"):
+        jax.block_until_ready(f(prm))
