@@ -38,7 +38,8 @@ def _channel(nres, lam, beta, n_saves=10):
     L, eta0, rho, c = 0.01, 1.0, 1000.0, 1.0
     dx = L / nres
     F = 1.2
-    lay = PeriodicLayer(dx=dx, width=4 * dx * 2, depth=L, c=c, eta=eta0, top_wall=True, g=0.0)
+    # width ≥ 3 cell-list cells: jax-md's no-cell-list path warns (int64→int32 scatter) under x64
+    lay = PeriodicLayer(dx=dx, width=12 * dx, depth=L, c=c, eta=eta0, top_wall=True, g=0.0)
     cfg, st = lay.build(jnp.float64)
     prm = lay.params(jnp.float64, lam=lam, beta=beta, gx=F, gy=0.0)
     dt, _, _ = stable_dt(h=cfg.h, rho0=rho, c=c, eta0=eta0, beta=beta, lam=lam, g=0.0, v_bound=0.1)
