@@ -56,6 +56,8 @@ class SolverConfig:
         wall_normal_ghost: normal component of the ghost velocity of a (horizontal) wall:
             "mirror" (v_g = −ṽ, Adami et al. 2012) or "free" (v_g,n = +ṽ_n: no viscous coupling
             normal to the wall) [choice].
+        wall_slip: free-slip wall (tangential ghost velocity not reflected); the spec's wall is
+            no-slip, this is a sensitivity option [choice].
         n_wall: number of wall particles (they follow the fluid particles).
         wall_pairs_per_particle: static size of the fluid–wall pair window per wall particle
             (a wall particle of the top layer has 15 fluid neighbours on an undisturbed lattice).
@@ -88,6 +90,7 @@ class SolverConfig:
     artificial_viscosity: float = 0.0
     wall_suction: bool = True
     wall_normal_ghost: str = "mirror"
+    wall_slip: bool = False
 
     def __post_init__(self):
         if self.shift_velocity not in SHIFT_VELOCITY:

@@ -53,6 +53,7 @@ SOLVER_CHOICES = {
     "artificial_viscosity": float,
     "wall_suction": bool,
     "wall_normal_ghost": str,
+    "wall_slip": bool,
 }
 #: Scene [choice] items settable with `--set KEY=VALUE` (DropImpact fields).
 SCENE_CHOICES = {

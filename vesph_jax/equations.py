@@ -167,6 +167,10 @@ def wall_velocity(wp: Pairs, vx, vy, cfg: SolverConfig) -> WallVelocity:
     is_fluid = jnp.arange(n) < cfg.n_fluid
     gx = -jnp.where(near, s[:, 1] / den, 0.0)
     gy = -jnp.where(near, s[:, 2] / den, 0.0)
+    if cfg.wall_slip:
+        # free slip: the tangential (x) component is not reflected either [choice; not the
+        # paper's no-slip wall, a sensitivity option]
+        gx = -gx
     if cfg.wall_normal_ghost == "free":
         # walls are horizontal (normal along y): no-slip for the tangential component only, the
         # normal component is not reflected, so the viscous term does not hold a separating
