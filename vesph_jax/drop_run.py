@@ -298,8 +298,6 @@ def run_drop(opts: RunOptions, progress=None) -> DropResult:
     warnings = list(res.warnings)
     if dt_info["exceeded"]:
         warnings.append(f"dt = {dt:.4g} s exceeds the stability limit(s) {dt_info['exceeded']}")
-    if summ["max_mach"] > 0.1:
-        pass  # already in res.warnings via the in-run monitor
     dt_info.update(dt=dt, steps_per_save=nsp)
     return DropResult(
         options=opts,
