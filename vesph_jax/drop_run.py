@@ -164,7 +164,7 @@ class RunOptions:
 #: Measured on the validation case at dx = 4e-4 m (benchmarks/results/README.md): with the
 #: spec's own choices (ghost velocity in continuity, no artificial stress) the run fails at
 #: T ≈ 3 (a particle flies out of the box); with artificial stress and the wall's velocity in
-#: continuity it completes but d_max = 2.80 at c = 12.5 (2.44 at c = 25, 2.40 at c = 50: the
+#: continuity it completes but d_max = 2.67 at c = 12.5 (2.44 at c = 25, 2.40 at c = 50: the
 #: excess is the compressible impact); Monaghan artificial viscosity α = 0.1 gives 2.385 at
 #: c = 12.5.
 DROP_SOLVER_DEFAULTS = {
