@@ -488,13 +488,23 @@ def pass_two(
     sxx = (-mg.p + mg.txx) / rho2
     sxy = mg.txy / rho2
     syy = (-mg.p + mg.tyy) / rho2
+    per_particle = [sxx, sxy, syy]
+    if cfg.artificial_stress:
+        per_particle += list(artificial_stress_tensor(mg, prm, cfg))
+    if nrm is not None:
+        per_particle += [nrm.nx, nrm.ny]
+    # Materialise the per-particle arrays before the per-pair gathers: otherwise XLA fuses their
+    # (transcendental) producers into the pair loops and recomputes them twice per pair.
+    per_particle = jax.lax.optimization_barrier(per_particle)
+    sxx, sxy, syy = per_particle[:3]
     axx = sxx[i] + sxx[j]
     axy = sxy[i] + sxy[j]
     ayy = syy[i] + syy[j]
     if cfg.artificial_stress:
-        rxx, rxy, ryy = artificial_stress_tensor(mg, prm, cfg)
+        rxx, rxy, ryy = per_particle[3:6]
         wdx = cubic_w(jnp.asarray(cfg.dx, pr.w.dtype), cfg.h)
-        fn = (pr.w / wdx) ** cfg.art_n
+        q = pr.w / wdx
+        fn = q * q * q * q if cfg.art_n == 4.0 else q**cfg.art_n
         axx = axx + fn * (rxx[i] + rxx[j])
         axy = axy + fn * (rxy[i] + rxy[j])
         ayy = ayy + fn * (ryy[i] + ryy[j])
@@ -535,8 +545,9 @@ def pass_two(
             hit = jnp.where(far, dist2 < h * h, near_ok)
             return (hit & scan & pr.valid).astype(pr.w.dtype)
 
-        occ_i = occupied(-pr.dx, -pr.dy, nrm.nx[i], nrm.ny[i], nrm.scan[i])
-        occ_j = occupied(pr.dx, pr.dy, nrm.nx[j], nrm.ny[j], nrm.scan[j])
+        nx, ny = per_particle[-2:]
+        occ_i = occupied(-pr.dx, -pr.dy, nx[i], ny[i], nrm.scan[i])
+        occ_j = occupied(pr.dx, pr.dy, nx[j], ny[j], nrm.scan[j])
         vv = pr.valid.astype(pr.w.dtype)
         cols_i += [occ_i, surface_prev[j] * vv]
         cols_j += [occ_j, surface_prev[i] * vv]
