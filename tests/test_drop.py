@@ -169,3 +169,28 @@ def test_overflow_inside_traced_rollout_is_loud():
 
     with pytest.raises(Exception, match="overflow"):
         jax.block_until_ready(f(prm))
+
+
+def test_gradient_finite_from_rest():
+    """A rollout that starts at rest (all speeds 0) has finite gradients of every output,
+    monitors included (no sqrt(0) in the cotangents)."""
+    from vesph_jax.parameters import fluid_params
+    from vesph_jax.scenes.layer import PeriodicLayer
+
+    lay = PeriodicLayer(dx=1e-3, width=0.012, depth=0.006, c=10.0, eta=1.0, g=0.0)
+    cfg, st = lay.build(jnp.float64)
+    sim = integrator.Simulator(cfg, st.n)
+    nbrs = sim.allocate(st, extra_capacity=2)
+
+    def loss(eta):
+        prm = fluid_params(
+            rho0=1000.0, c=10.0, eta0=eta, beta=1.0, lam=0.0, gy=0.0, shift_a=0.0, dtype=jnp.float64
+        )
+        s0 = integrator.initialise(st, nbrs, prm, cfg)
+        _, _, mons, snaps = integrator.rollout(
+            s0, nbrs, prm, cfg, 1e-5, steps_per_save=3, n_saves=2, v_bound=1.0
+        )
+        return jnp.sum(snaps["y"]) + jnp.sum(mons.vmax) + jnp.sum(mons.min_eig)
+
+    g = jax.grad(loss)(jnp.asarray(1.0))
+    assert np.isfinite(float(g))

@@ -60,7 +60,8 @@ class SolverConfig:
             no-slip, this is a sensitivity option [choice].
         n_wall: number of wall particles (they follow the fluid particles).
         wall_pairs_per_particle: static size of the fluid–wall pair window per wall particle
-            (a wall particle of the top layer has 15 fluid neighbours on an undisturbed lattice).
+            (on an undisturbed lattice a top-layer wall particle has 10 fluid neighbours within 2h
+            and 15 within the list's 3.5 Δx; the window holds pairs within the list radius).
     """
 
     dx: float

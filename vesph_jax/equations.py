@@ -6,8 +6,8 @@ small passes over the fluid–wall pairs only (physics-spec §2 "cost note"):
 
 * **wall pass a** (`wall_velocity`): Shepard sums Σ_f W_wf, Σ_f v_f W_wf → ghost velocities
   v_g = 2 v_wall − ṽ_w of the Adami, Hu & Adams (2012) no-slip wall.
-* **pass 1** (`pass_one`): continuity dρ/dt and velocity gradient k (both with v_g for wall
-  neighbours), summation density ρ*, concentration C and ∇C, the kernel-gradient correction
+* **pass 1** (`pass_one`): continuity dρ/dt and velocity gradient k (with v_g for wall
+  neighbours; continuity optionally with the wall's own velocity), summation density ρ*, concentration C and ∇C, the kernel-gradient correction
   matrix L = B⁻¹, the minimum fluid–fluid pair distance. Then ρ^{n+1} and τ^{n+1} are advanced
   (`integrator.step`), so the force below sees the new density and stress.
 * **wall pass b** (`wall_pressure`): p_w = Σ_f [p_f + ρ_f g·(x_w − x_f)] W_wf / Σ_f W_wf from
@@ -479,7 +479,8 @@ def pass_two(
     n = mg.rho.shape[0]
     i, j = pr.i, pr.j
     m = prm.rho0 * cfg.area
-    vol = m / mg.rho
+    is_fluid = jnp.arange(n) < cfg.n_fluid
+    vol = jnp.where(is_fluid, m / mg.rho, cfg.area)  # V_w = Δx² (spec §3), as in pass 1
     gx, gy = pr.gx, pr.gy
     dvx = mg.vx[i] - mg.vx[j]  # v_i − v_j (ghost velocity for a wall j)
     dvy = mg.vy[i] - mg.vy[j]

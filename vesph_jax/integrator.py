@@ -12,9 +12,10 @@ The step (a leap-frog of the kick-drift-kick family with one rate evaluation per
    step's pass 1 and surface flags of this step's pass 2; the near-surface band uses the previous
    step's surface flags (lagged by one step, [choice]).
 
-(x, ρ, τ) play the role of positions, drifted with v^{n+½}; the force sees all three at n+1, as in
-velocity Verlet (second order for forces that depend on them; the velocity-dependent viscous and
-continuity terms use v^{n+½}).
+(x, ρ, τ) play the role of positions, drifted with v^{n+½}, and the force sees all three at n+1, as
+in velocity Verlet. The continuity and constitutive rates are taken at the *end* positions x^{n+1}
+(not at x^{n+½}), so the scheme is first order in ρ and τ (and through them in x, v) for
+deformation-dependent rates; positions and velocities are second order for a pure body force.
 
 Failures are detected every step and carried out as bits of an error code with the step at which
 they first occurred: non-finite values, det A ≤ 0, neighbour-list overflow, a particle leaving the
@@ -43,6 +44,7 @@ ERR_NONFINITE = 1
 ERR_CONFORMATION = 2
 ERR_OVERFLOW = 4
 ERR_LEFT_BOX = 8
+ERR_WALL_WINDOW = 16
 WARN_SPEED = 1
 WARN_MACH = 2
 
@@ -51,6 +53,8 @@ ERROR_NAMES = {
     ERR_CONFORMATION: "loss of positive-definiteness of the conformation tensor (det A <= 0)",
     ERR_OVERFLOW: "neighbour-list overflow (pairs would be dropped)",
     ERR_LEFT_BOX: "a particle left the neighbour-search box",
+    ERR_WALL_WINDOW: "more fluid-wall pairs than the static wall-pair window holds "
+    "(raise SolverConfig.wall_pairs_per_particle)",
 }
 
 
@@ -155,7 +159,9 @@ def shift(st: ParticleState, rates: Rates, prm: FluidParams, cfg: SolverConfig, 
 
     δr = −A h |v| Δt ∇C (interior), −A h |v| Δt (I − n⊗n) ∇C at the surface and in the band,
     |δr| ≤ shift_cap Δx; then φ ← φ + δr·∇φ for v, ρ, τ (spec §4). ∇C and n are this step's
-    (pass 1 at x^{n+1}); |v| is |v^{n+1}| or |v^{n+1} − v̄| (`shift_velocity`).
+    (pass 1 at x^{n+1}); |v| is |v^{n+1}| or |v^{n+1} − v̄| (`shift_velocity`). ∇v is the pass-1
+    velocity gradient k (of v^{n+½}, B-corrected when `gradient_correction` is on); ∇ρ and ∇τ are
+    the uncorrected pass-2 sums of ρ^{n+1} and τ^{n+1}.
     """
     p1, p2 = rates.p1, rates.p2
     vx, vy = st.vx, st.vy
@@ -262,6 +268,8 @@ def _checks(s: ParticleState, nbrs, rates: Rates, prm, cfg: SolverConfig, v_boun
     """Update the monitor with this step's extremes and failure bits."""
     fluid = jnp.arange(s.n) < cfg.n_fluid
     dt_ = s.x.dtype
+    # monitors are diagnostics, not differentiable outputs (sqrt(0) would give NaN cotangents)
+    s = jax.lax.stop_gradient(s)
     speed2 = jnp.where(fluid, s.vx * s.vx + s.vy * s.vy, 0.0)
     vmax = jnp.sqrt(jnp.max(speed2))
     drho = jnp.max(jnp.where(fluid, jnp.abs(s.rho / prm.rho0 - 1.0), 0.0))
@@ -281,7 +289,8 @@ def _checks(s: ParticleState, nbrs, rates: Rates, prm, cfg: SolverConfig, v_boun
     )
     code = jnp.where(jnp.isfinite(total), 0, ERR_NONFINITE)
     code = code | jnp.where(min_det > 0, 0, ERR_CONFORMATION)
-    code = code | jnp.where(did_overflow(nbrs) | ~rates.window_ok, ERR_OVERFLOW, 0)
+    code = code | jnp.where(did_overflow(nbrs), ERR_OVERFLOW, 0)
+    code = code | jnp.where(rates.window_ok, 0, ERR_WALL_WINDOW)
     if cfg.check_box:
         px = s.x - cfg.origin[0]
         py = s.y - cfg.origin[1]
@@ -406,6 +415,7 @@ def raise_if_failed(x, mons: Monitor):
     x = eqx.error_if(x, (err & ERR_NONFINITE) != 0, "non-finite values in the rollout")
     x = eqx.error_if(x, (err & ERR_CONFORMATION) != 0, "det A <= 0 in the rollout")
     x = eqx.error_if(x, (err & ERR_LEFT_BOX) != 0, "a particle left the neighbour box")
+    x = eqx.error_if(x, (err & ERR_WALL_WINDOW) != 0, "fluid-wall pair window too small")
     return x
 
 
@@ -572,7 +582,7 @@ class Simulator:
             timing["run"] += time.perf_counter() - t0
             new_st, arrays, new_mon, mons, snaps = out
             err = int(new_mon.err)
-            if err & ERR_OVERFLOW:
+            if err & ERR_OVERFLOW and not err & ERR_WALL_WINDOW:
                 reallocs += 1
                 if reallocs > max_reallocations:
                     raise SimulationError(
@@ -592,7 +602,7 @@ class Simulator:
                 continue  # redo the chunk from its start state
             if err:
                 es = int(new_mon.err_step)
-                raise SimulationError(err, es, es * dt)
+                raise SimulationError(err, es, float(st0.t) + es * dt)
             st, mon = new_st, new_mon
             nbrs = self._with_template(self._template(nbrs)["template"], arrays)
             snaps_all.append(jax.device_get(snaps))

@@ -31,6 +31,7 @@ def stability_limits(*, h, rho0, c, eta0, beta, lam, g, v_bound) -> dict[str, fl
         lim["polymer"] = max(0.25 * h * math.sqrt(rho0 * lam / eta_p), 0.125 * h * h * rho0 / eta0)
     else:
         lim["polymer"] = math.inf
+    g = abs(g)
     lim["body_force"] = 0.25 * math.sqrt(h / g) if g > 0 else math.inf
     return lim
 
