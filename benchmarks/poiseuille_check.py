@@ -13,6 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 
 jax.config.update("jax_enable_x64", True)
+from vesph_jax.analytic import waters_king  # noqa: E402
 from vesph_jax.integrator import Simulator  # noqa: E402
 from vesph_jax.scenes.layer import PeriodicLayer  # noqa: E402
 from vesph_jax.timestep import stable_dt  # noqa: E402
@@ -43,20 +44,8 @@ sim = Simulator(cfg, st.n)
 res = sim.simulate(st, prm, dt=dt, steps_per_save=nsp, n_saves=nsave, v_bound=0.1)
 
 
-# Waters-King series
 def wk(y, t):
-    u = F / (2 * nu) * y * (L - y)
-    tt = t / lam
-    for k in range(1, 200):
-        N = (2 * k - 1) * np.pi
-        a = 1 + beta * E * N * N
-        b = np.sqrt(complex(a * a - 4 * E * N * N))
-        g = 1 - (2 - beta) * E * N * N
-        term = 0.5 * (
-            (1 + g / b) * np.exp((b - a) * tt / 2) + (1 - g / b) * np.exp(-(b + a) * tt / 2)
-        )
-        u = u - 4 * F * L * L / (nu * N**3) * np.sin(N * y / L) * term.real
-    return u
+    return waters_king(y, t, F=F, L=L, nu0=nu, lam=lam, beta=beta)
 
 
 f = res.fields

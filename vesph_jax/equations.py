@@ -348,6 +348,15 @@ def pass_one(
     )
 
 
+def _det_min_eig(lxx, lxy, lyx, lyy):
+    """det L and the smaller (real part of the) eigenvalue of a 2×2 matrix L, NaN-safe."""
+    tr = 0.5 * (lxx + lyy)
+    det = lxx * lyy - lxy * lyx
+    disc = tr * tr - det
+    pos = disc > 0
+    return det, tr - jnp.sqrt(jnp.where(pos, disc, 1.0)) * pos
+
+
 def correct_velocity_gradient(p1: PassOne, min_eig: float = 0.2) -> PassOne:
     """Kernel-gradient-corrected velocity gradient k̃ = k B, B = L⁻¹ (Bonet & Lok 1999).
 
@@ -356,11 +365,7 @@ def correct_velocity_gradient(p1: PassOne, min_eig: float = 0.2) -> PassOne:
     `min_eig`, e.g. isolated particles) the uncorrected k is kept.
     """
     lxx, lxy, lyx, lyy = p1.lxx, p1.lxy, p1.lyx, p1.lyy
-    tr = 0.5 * (lxx + lyy)
-    det = lxx * lyy - lxy * lyx
-    disc = tr * tr - det
-    pos = disc > 0
-    lam_min = tr - jnp.sqrt(jnp.where(pos, disc, 1.0)) * pos
+    det, lam_min = _det_min_eig(lxx, lxy, lyx, lyy)
     ok = (lam_min > min_eig) & (det > 0)
     d = jnp.where(ok, det, 1.0)
     bxx, bxy, byx, byy = lyy / d, -lxy / d, -lyx / d, lxx / d
@@ -393,11 +398,7 @@ def surface_normals(p1: PassOne, prm: FluidParams, cfg: SolverConfig, n: int) ->
     """Marrone et al. (2010) normals ν_i = −B_i ∇C_i and the first stages of detection (spec §4)."""
     is_fluid = jnp.arange(n) < cfg.n_fluid
     lxx, lxy, lyx, lyy = p1.lxx, p1.lxy, p1.lyx, p1.lyy
-    tr = 0.5 * (lxx + lyy)
-    det = lxx * lyy - lxy * lyx
-    disc = tr * tr - det
-    pos = disc > 0
-    lam_min = tr - jnp.sqrt(jnp.where(pos, disc, 1.0)) * pos
+    det, lam_min = _det_min_eig(lxx, lxy, lyx, lyy)
     singular = lam_min <= 0.2
     det_safe = jnp.where(singular, 1.0, det)
     bxx, bxy, byx, byy = lyy / det_safe, -lxy / det_safe, -lyx / det_safe, lxx / det_safe
