@@ -51,6 +51,7 @@ def main(argv=None):
     ap.add_argument("--dx", type=float, default=4e-4)
     ap.add_argument("--t-end", type=float, default=None)
     ap.add_argument("--precision", default="float64")
+    ap.add_argument("--dt", default="auto", help="auto, paper (1e-6 s) or seconds")
     ap.add_argument("--set", action="append", default=[])
     ap.add_argument("--tag", default="")
     args = ap.parse_args(argv)
@@ -71,8 +72,9 @@ def main(argv=None):
         "runs": [],
     }
     for c in cases:
+        dt = args.dt if args.dt in ("auto", "paper") else float(args.dt)
         opts = RunOptions(
-            dx=args.dx, precision=args.precision, scene=scene, solver=solver, **c, **run
+            dx=args.dx, precision=args.precision, dt=dt, scene=scene, solver=solver, **c, **run
         )
         t0 = time.perf_counter()
         try:
