@@ -12,6 +12,13 @@ SHIFT_VELOCITY = ("absolute", "relative")
 WALL_STRESS = ("shepard", "zero")
 WALL_CONTINUITY = ("ghost", "wall")
 WALL_NORMAL_GHOST = ("mirror", "free")
+#: Allowed values of the string-valued choices (checked here and, before any compute, by the CLI).
+CHOICE_VALUES = {
+    "shift_velocity": SHIFT_VELOCITY,
+    "wall_stress": WALL_STRESS,
+    "wall_continuity": WALL_CONTINUITY,
+    "wall_normal_ghost": WALL_NORMAL_GHOST,
+}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -94,20 +101,9 @@ class SolverConfig:
     wall_slip: bool = False
 
     def __post_init__(self):
-        if self.shift_velocity not in SHIFT_VELOCITY:
-            raise ValueError(
-                f"shift_velocity must be one of {SHIFT_VELOCITY}, got {self.shift_velocity!r}"
-            )
-        if self.wall_stress not in WALL_STRESS:
-            raise ValueError(f"wall_stress must be one of {WALL_STRESS}, got {self.wall_stress!r}")
-        if self.wall_continuity not in WALL_CONTINUITY:
-            raise ValueError(
-                f"wall_continuity must be one of {WALL_CONTINUITY}, got {self.wall_continuity!r}"
-            )
-        if self.wall_normal_ghost not in WALL_NORMAL_GHOST:
-            raise ValueError(
-                f"wall_normal_ghost must be one of {WALL_NORMAL_GHOST}, got {self.wall_normal_ghost!r}"
-            )
+        for key, allowed in CHOICE_VALUES.items():
+            if getattr(self, key) not in allowed:
+                raise ValueError(f"{key} must be one of {allowed}, got {getattr(self, key)!r}")
         if not self.dx > 0:
             raise ValueError(f"dx must be > 0, got {self.dx}")
 

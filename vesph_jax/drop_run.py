@@ -141,23 +141,11 @@ class RunOptions:
             raise ValueError(
                 f"dt must be 'auto', 'paper' or a finite number of seconds > 0, got {self.dt!r}"
             )
-        if "shift_velocity" in self.solver and self.solver["shift_velocity"] not in (
-            "absolute",
-            "relative",
-        ):
-            raise ValueError("shift_velocity must be 'absolute' or 'relative'")
-        if "wall_continuity" in self.solver and self.solver["wall_continuity"] not in (
-            "ghost",
-            "wall",
-        ):
-            raise ValueError("wall_continuity must be 'ghost' or 'wall'")
-        if "wall_normal_ghost" in self.solver and self.solver["wall_normal_ghost"] not in (
-            "mirror",
-            "free",
-        ):
-            raise ValueError("wall_normal_ghost must be 'mirror' or 'free'")
-        if "wall_stress" in self.solver and self.solver["wall_stress"] not in ("shepard", "zero"):
-            raise ValueError("wall_stress must be 'shepard' or 'zero'")
+        from .config import CHOICE_VALUES  # no jax import
+
+        for key, allowed in CHOICE_VALUES.items():
+            if key in self.solver and self.solver[key] not in allowed:
+                raise ValueError(f"{key} must be one of {allowed}, got {self.solver[key]!r}")
 
 
 #: Solver defaults of the drop scene that differ from `SolverConfig`'s.
@@ -211,8 +199,7 @@ def choose_dt(opts: RunOptions, scene: DropImpact, h: float) -> tuple[float, dic
     """Δt bound and a report of the limits (spec §5)."""
     from .timestep import stable_dt
 
-    eta0 = scene.rho0 * scene.v0 * scene.d0 / scene.re
-    lam = scene.wi * scene.d0 / scene.v0
+    eta0, lam = scene.eta0, scene.lam
     v_bound = opts.v_bound_factor * scene.impact_speed
     dt_lim, active, limits = stable_dt(
         h=h,
@@ -290,8 +277,7 @@ def run_drop(opts: RunOptions, progress=None) -> DropResult:
         elastic_wave_speed_over_c=_ce_over_c(scene),
     )
     timing = dict(res.timing, simulate_wall=wall)
-    eta0 = scene.rho0 * scene.v0 * scene.d0 / scene.re
-    lam = scene.wi * scene.d0 / scene.v0
+    eta0, lam = scene.eta0, scene.lam
     en = diagnostics.energies(
         res.fields, rho0=scene.rho0, dx=scene.dx, g=scene.g, eta_p=(1 - scene.beta) * eta0, lam=lam
     )
@@ -326,8 +312,7 @@ def run_drop(opts: RunOptions, progress=None) -> DropResult:
 
 
 def _ce_over_c(scene: DropImpact) -> float:
-    eta0 = scene.rho0 * scene.v0 * scene.d0 / scene.re
-    lam = scene.wi * scene.d0 / scene.v0
+    eta0, lam = scene.eta0, scene.lam
     eta_p = (1 - scene.beta) * eta0
     if lam <= 0 or eta_p <= 0:
         return 0.0

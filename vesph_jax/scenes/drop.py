@@ -58,6 +58,16 @@ class DropImpact:
         return math.sqrt(self.v0**2 + 2.0 * self.g * fall)
 
     @property
+    def eta0(self) -> float:
+        """Total viscosity η₀ = ρ₀ V d₀ / Re [Pa·s] (spec §1)."""
+        return self.rho0 * self.v0 * self.d0 / self.re
+
+    @property
+    def lam(self) -> float:
+        """Relaxation time λ₁ = Wi d₀ / V [s] (spec §1)."""
+        return self.wi * self.d0 / self.v0
+
+    @property
     def time_scale(self) -> float:
         """d₀ / V [s]: T = t V / d₀."""
         return self.d0 / self.v0
