@@ -129,3 +129,45 @@ def test_kernel_sums_of_pass_one(patch):
     assert float(p1.gcx[c0]) > 0 and float(p1.gcy[c0]) > 0
     # the minimum fluid–fluid pair distance is the lattice spacing
     assert float(p1.min_pair) == pytest.approx(DX, rel=1e-12)
+
+
+def test_anticlump_shift_gradient_against_brute_force():
+    """Lind et al. (2012) eq. (11): the shift gradient Σ_j V_j [1 + R (W_ij/W(Δx))ⁿ] ∇_i W_ij,
+    computed here pair by pair in numpy, on a perturbed lattice with one close pair (0.3 Δx)."""
+    rng = np.random.default_rng(3)
+    x, y = square_lattice(10, DX)
+    x = x + 0.05 * DX * rng.standard_normal(x.size)
+    y = y + 0.05 * DX * rng.standard_normal(y.size)
+    x[44] = x[45] - 0.3 * DX
+    y[44] = y[45]
+    n = x.size
+    r_anti = 0.2
+    cfg = SolverConfig(dx=DX, n_fluid=n, box=(0.1, 0.1), shift_anticlump=r_anti)
+    prm = fluid_params(rho0=1000.0, dtype=jnp.float64)
+    idx = brute_idx(x, y, cfg.r_cut * 1.01)
+    pr = eq.pair_geometry(jnp.asarray(x), jnp.asarray(y), idx, cfg)
+    rng_rho = 1000.0 * (1 + 0.01 * rng.standard_normal(n))
+    z = jnp.zeros(n)
+    p1 = eq.pass_one(pr, z, z, jnp.asarray(rng_rho), prm, cfg, detection=True)
+    h = cfg.h
+    wdx = float(cubic_w(jnp.asarray(DX), h))
+    from vesph_jax.kernels import cubic_dw
+
+    ref = np.zeros((n, 2))
+    plain = np.zeros((n, 2))
+    vol = 1000.0 * DX * DX / rng_rho
+    for a in range(n):
+        for b in range(n):
+            d = np.array([x[a] - x[b], y[a] - y[b]])
+            r = np.hypot(*d)
+            if a == b or r >= 2 * h:
+                continue
+            gw = float(cubic_dw(jnp.asarray(r), h)) * d / r
+            f = (float(cubic_w(jnp.asarray(r), h)) / wdx) ** cfg.art_n
+            ref[a] += vol[b] * (1 + r_anti * f) * gw
+            plain[a] += vol[b] * gw
+    np.testing.assert_allclose(np.asarray(p1.gcx), plain[:, 0], rtol=0, atol=1e-9 * np.abs(plain).max())
+    np.testing.assert_allclose(np.asarray(p1.scx), ref[:, 0], rtol=0, atol=1e-9 * np.abs(ref).max())
+    np.testing.assert_allclose(np.asarray(p1.scy), ref[:, 1], rtol=0, atol=1e-9 * np.abs(ref).max())
+    # the close pair is pushed apart harder than by the plain ∇C: −scx of 44 points away from 45
+    assert -p1.scx[44] < -p1.gcx[44] < 0

@@ -41,6 +41,9 @@ class SolverConfig:
         shift_velocity: "absolute" uses |v_i|, "relative" uses |v_i − v̄| (v̄ the mean fluid
             velocity) in δr = −A h |v| Δt ∇C [choice].
         shift_cap: cap on |δr| per step, in units of Δx [choice: 0.1].
+        shift_anticlump: R of the anti-clumping term of Lind et al. (2012, eq. 11): the shift
+            uses Σ_j V_j [1 + R (W_ij/W(Δx))ⁿ] ∇_i W_ij (n = `art_n`) instead of ∇C; 0 is the
+            spec's plain ∇C, Lind et al. use R = 0.2 [choice].
         surface_threshold: ρ*/ρ₀ below which a particle is a surface candidate (paper: 0.97).
         wall_stress: polymer stress on wall particles: "shepard" (extrapolated from the fluid,
             spec §3 [choice]) or "zero".
@@ -83,6 +86,7 @@ class SolverConfig:
     shift_band: bool = True
     shift_velocity: str = "absolute"
     shift_cap: float = 0.1
+    shift_anticlump: float = 0.0
     surface_threshold: float = 0.97
     wall_stress: str = "shepard"
     artificial_stress: bool = False

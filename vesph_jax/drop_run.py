@@ -39,6 +39,7 @@ SOLVER_CHOICES = {
     "shift_band": bool,
     "shift_velocity": str,
     "shift_cap": float,
+    "shift_anticlump": float,
     "surface_threshold": float,
     "wall_stress": str,
     "artificial_stress": bool,
@@ -154,12 +155,15 @@ class RunOptions:
 #: T ≈ 3 (a particle flies out of the box); with artificial stress and the wall's velocity in
 #: continuity it completes but d_max = 2.67 at c = 12.5 (2.44 at c = 25, 2.40 at c = 50: the
 #: excess is the compressible impact); Monaghan artificial viscosity α = 0.1 gives 2.385 at
-#: c = 12.5.
+#: c = 12.5. The Lind et al. (2012) anti-clumping term in the shift (R = 0.2) removes the pairing of
+#: the compressed lattice columns and the cavity under the rim (min pair distance 0.13 Δx → 0.54 Δx,
+#: d_max 2.387 → 2.276, d_min 2.24 (T ≤ 3) → 1.973, float32, same case).
 DROP_SOLVER_DEFAULTS = {
     "shift_velocity": "relative",
     "wall_continuity": "wall",
     "artificial_stress": True,
     "artificial_viscosity": 0.1,
+    "shift_anticlump": 0.2,
 }
 
 

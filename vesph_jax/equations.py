@@ -250,6 +250,8 @@ class PassOne(NamedTuple):
     conc: jnp.ndarray  # C_i = Σ_j V_j W_ij incl. self
     gcx: jnp.ndarray  # ∇C_i [1/m]
     gcy: jnp.ndarray
+    scx: jnp.ndarray  # shifting gradient Σ_j V_j [1 + R (W_ij/W(Δx))ⁿ] ∇_i W_ij [1/m] (= ∇C at R = 0)
+    scy: jnp.ndarray
     lxx: jnp.ndarray  # L_i = Σ_j V_j (x_j − x_i) ⊗ ∇_i W_ij = B_i⁻¹
     lxy: jnp.ndarray
     lyx: jnp.ndarray
@@ -319,6 +321,14 @@ def pass_one(
             -vi * dy * gx,
             -vi * dy * gy,
         ]
+    anticlump = detection and cfg.shift_anticlump > 0
+    if anticlump:
+        # Lind et al. (2012) eq. (11): the Monaghan (2000) term R (W_ij/W(Δx))ⁿ added to the
+        # concentration gradient of the shift pushes close pairs apart (anti-clumping)
+        fn = (pr.w / cubic_w(jnp.asarray(cfg.dx, pr.w.dtype), cfg.h)) ** cfg.art_n
+        fac = cfg.shift_anticlump * fn
+        cols_i += [vj * fac * gx, vj * fac * gy]
+        cols_j += [-vi * fac * gx, -vi * fac * gy]
     s = _scatter(n, pr.si, pr.sj, cols_i, cols_j)
     big = jnp.asarray(jnp.finfo(vx.dtype).max, vx.dtype)
     min_pair = jnp.min(jnp.where(pr.valid & pr.fj, pr.r, big))
@@ -334,9 +344,11 @@ def pass_one(
             lyx=s[:, 11],
             lyy=s[:, 12],
         )
+        extra["scx"] = s[:, 7] + s[:, 13] if anticlump else s[:, 7]
+        extra["scy"] = s[:, 8] + s[:, 14] if anticlump else s[:, 8]
     else:
         z = jnp.zeros((n,), vx.dtype)
-        extra = dict(rho_star=z, conc=z, gcx=z, gcy=z, lxx=z, lxy=z, lyx=z, lyy=z)
+        extra = dict(rho_star=z, conc=z, gcx=z, gcy=z, scx=z, scy=z, lxx=z, lxy=z, lyx=z, lyy=z)
     return PassOne(
         drho=s[:, 0],
         kxx=s[:, 1],

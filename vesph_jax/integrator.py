@@ -173,8 +173,8 @@ def shift(st: ParticleState, rates: Rates, prm: FluidParams, cfg: SolverConfig, 
     else:
         speed = _safe_norm(vx, vy)
     coef = prm.shift_a * cfg.h * speed * dt
-    dxs = -coef * p1.gcx
-    dys = -coef * p1.gcy
+    dxs = -coef * p1.scx
+    dys = -coef * p1.scy
     if rates.nrm is not None:
         tang = rates.surface
         if cfg.shift_band:
