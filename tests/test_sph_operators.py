@@ -166,7 +166,9 @@ def test_anticlump_shift_gradient_against_brute_force():
             f = (float(cubic_w(jnp.asarray(r), h)) / wdx) ** cfg.art_n
             ref[a] += vol[b] * (1 + r_anti * f) * gw
             plain[a] += vol[b] * gw
-    np.testing.assert_allclose(np.asarray(p1.gcx), plain[:, 0], rtol=0, atol=1e-9 * np.abs(plain).max())
+    np.testing.assert_allclose(
+        np.asarray(p1.gcx), plain[:, 0], rtol=0, atol=1e-9 * np.abs(plain).max()
+    )
     np.testing.assert_allclose(np.asarray(p1.scx), ref[:, 0], rtol=0, atol=1e-9 * np.abs(ref).max())
     np.testing.assert_allclose(np.asarray(p1.scy), ref[:, 1], rtol=0, atol=1e-9 * np.abs(ref).max())
     # the close pair is pushed apart harder than by the plain ∇C: −scx of 44 points away from 45

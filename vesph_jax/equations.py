@@ -250,7 +250,9 @@ class PassOne(NamedTuple):
     conc: jnp.ndarray  # C_i = Σ_j V_j W_ij incl. self
     gcx: jnp.ndarray  # ∇C_i [1/m]
     gcy: jnp.ndarray
-    scx: jnp.ndarray  # shifting gradient Σ_j V_j [1 + R (W_ij/W(Δx))ⁿ] ∇_i W_ij [1/m] (= ∇C at R = 0)
+    scx: (
+        jnp.ndarray
+    )  # shifting gradient Σ_j V_j [1 + R (W_ij/W(Δx))ⁿ] ∇_i W_ij [1/m] (= ∇C at R = 0)
     scy: jnp.ndarray
     lxx: jnp.ndarray  # L_i = Σ_j V_j (x_j − x_i) ⊗ ∇_i W_ij = B_i⁻¹
     lxy: jnp.ndarray
