@@ -2,7 +2,7 @@
 
     vesph run [--re 5] [--wi 1] [--beta 0.1] [--dx 4e-4] [--t-end 6] [--dt auto|paper|SECONDS]
               [--precision float32|float64] [--shifting|--no-shifting] [--out PATH] [--png PATH]
-              [--set KEY=VALUE ...] [--quiet]
+              [--set KEY=VALUE ...] [--config FILE.toml|RUN.h5] [--quiet]
 
 Arguments are checked before jax is imported: a bad value prints one line
 ``vesph: error: ...`` to stderr and exits with status 2. A failed simulation exits with status 1.
@@ -145,6 +145,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="override a scene, solver or run item (repeatable); keys listed below",
     )
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument(
+        "--config",
+        default=None,
+        metavar="FILE",
+        help="read the run from a TOML file with the names of these flags (and a [set] table), or "
+        "from the configuration stored in a run's HDF5 file; flags given here override it",
+    )
+    parser.run_parser = r
     return parser
 
 
@@ -386,6 +394,20 @@ def format_summary(res, out: str, png: str | None) -> str:
 # ------------------------------------------------------------------------------------------------
 
 
+def _apply_config(parser, argv: list[str], path: str):
+    """Re-parse `argv` with the run file's values as defaults; its [set] items come first."""
+    from .runfile import RunFileError, load
+
+    try:
+        flags, settings = load(path)
+    except RunFileError as e:
+        raise UsageError(f"--config: {e}") from None
+    parser.run_parser.set_defaults(**{k.replace("-", "_"): v for k, v in flags.items()})
+    args = parser.parse_args(argv)
+    args.settings = [f"{k}={v}" for k, v in settings.items()] + list(args.settings)
+    return args
+
+
 def cmd_run(args, argv: list[str]) -> int:
     opts, out, png = options_from_args(args)  # raises UsageError before any jax import
 
@@ -435,6 +457,8 @@ def main(argv: list[str] | None = None) -> int:
             parser.print_help(sys.stderr)
             return EXIT_USAGE
         if args.command == "run":
+            if args.config is not None:
+                args = _apply_config(parser, argv, args.config)
             return cmd_run(args, argv)
         raise UsageError(f"unknown command {args.command!r}")  # pragma: no cover
     except UsageError as e:

@@ -162,6 +162,13 @@ def _write(f, result, command_line: list[str]) -> None:
     n_save = T.size
     n_fluid = int(np.asarray(fields["x"]).shape[1])
 
+    from . import runfile
+
+    f.attrs["config_toml"] = runfile.to_text(
+        *runfile.resolved(opts),
+        header="resolved configuration of this run: `vesph run --config THIS_FILE.h5` repeats it",
+    )
+
     # particles -----------------------------------------------------------------------------
     gp = f.create_group("particles")
     gp.attrs["description"] = (

@@ -1,0 +1,322 @@
+"""Speed of the drop-impact step and of each of its parts, against a bare two-pass SPH step.
+
+    python benchmarks/step_speed.py                      # Δx = 4e-4, float64 and float32
+    python benchmarks/step_speed.py --dx 4e-4 8e-4 2e-4 --precision float64
+    python benchmarks/step_speed.py --quick              # fewer repeats (a smoke run)
+
+For each Δx and precision it prints and writes (`benchmarks/results/step_speed[_TAG].json`):
+
+* the full step of the drop scene (Oldroyd-B, wall, free-surface detection, shifting, the drop
+  defaults of `drop_run.DROP_SOLVER_DEFAULTS`), timed inside a jitted `lax.fori_loop` of
+  `--steps` steps that includes the neighbour update (rebuilt only when a particle has moved
+  half the skin), on a state taken during spreading (the drop starts touching the wall and is
+  advanced `--warm-steps` steps first, so fluid–wall pairs and surface flags are realistic);
+* each part alone, jitted separately on that state: neighbour update (a forced rebuild, and the
+  skin check alone), wall pass a (ghost velocity), pass 1, wall pass b (pressure and stress),
+  surface normals, pass 2, the Oldroyd-B update, the shift;
+* "the limit": a bare Newtonian weakly compressible step (pass 1: summation density; pass 2:
+  pressure + Morris viscous force; kick-drift-kick; no wall, no stress, no shifting) on a
+  periodic square of about the same particle count, the same jax-md `OrderedSparse` list, skin,
+  kernel and dtype.
+
+Throughput is fluid-particle-steps per second (wall particles not counted) for the drop step and
+particle-steps per second for the bare step. Times are medians over `--repeats` runs; compile
+time is reported separately. The device and versions are recorded.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+
+def _median_time(fn, args, repeats):
+    out = fn(*args)
+    jax.block_until_ready(out)
+    ts = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn(*args))
+        ts.append(time.perf_counter() - t0)
+    return statistics.median(ts), out
+
+
+def _compile(fn, *args):
+    t0 = time.perf_counter()
+    c = jax.jit(fn).lower(*args).compile()
+    return c, time.perf_counter() - t0
+
+
+def drop_case(dx, dtype, steps, warm_steps, repeats):
+    from vesph_jax import equations as eq
+    from vesph_jax import integrator as it
+    from vesph_jax.drop_run import DROP_SOLVER_DEFAULTS, choose_dt, RunOptions
+    from vesph_jax.neighbours import list_positions
+    from vesph_jax.scenes.drop import DropImpact
+
+    scene = DropImpact(dx=dx, height=0.5 + 1.0 * dx / 0.02)  # lowest particle just above wall
+    cfg, st0 = scene.build(dtype, **DROP_SOLVER_DEFAULTS)
+    prm = scene.params(dtype)
+    dt, info = choose_dt(RunOptions(dx=dx), scene, cfg.h)
+    # impact speed as from the default height (the drop starts touching the wall)
+    v_impact = DropImpact(dx=dx).impact_speed
+    fluid = jnp.arange(st0.n) < cfg.n_fluid
+    st0 = dataclasses.replace(st0, vy=jnp.where(fluid, -v_impact, 0.0).astype(dtype))
+    sim = it.Simulator(cfg, st0.n)
+    nbrs = sim.allocate(st0, extra_capacity=0)
+    dt = jnp.asarray(dt, dtype)
+
+    def run_steps(st, nb, n):
+        def body(_, c):
+            s, b, k = c
+            s, b, _, rebuilt = it.step(s, b, prm, cfg, dt)
+            return s, b, k + rebuilt.astype(jnp.int32)
+
+        return jax.lax.fori_loop(0, n, body, (st, nb, jnp.zeros((), jnp.int32)))
+
+    st = jax.jit(lambda s, b: it.initialise(s, b, prm, cfg))(st0, nbrs)
+    warm, _ = _compile(run_steps, st, nbrs, warm_steps)
+    st, nbrs, _ = warm(st, nbrs, warm_steps)
+    # reallocate with the spreading state's occupancy (as `simulate` would after an overflow)
+    nbrs = sim.allocate(st)
+    full, t_compile = _compile(run_steps, st, nbrs, steps)
+    t_full, (s_end, nb_end, n_rebuild) = _median_time(full, (st, nbrs, steps), repeats)
+    overflow = bool(nb_end.did_buffer_overflow)
+
+    # ---- parts, each jitted alone on the spreading state ----
+    n = st.n
+    idx = nbrs.idx
+    pos = list_positions(st.x, st.y, cfg)
+    parts = {}
+
+    def timed(name, fn, *args):
+        c, _ = _compile(fn, *args)
+        t, out = _median_time(c, args, repeats * 5)
+        parts[name] = t
+        return out
+
+    shifted = pos + 0.3 * cfg.dx  # every particle moved > skin/2: forces a rebuild
+    timed("neighbour rebuild", lambda b, p: b.update(p).idx, nbrs, shifted)
+    timed("neighbour skin check", lambda b, p: b.update(p).idx, nbrs, pos)
+    pr = timed("pair geometry", lambda x, y, i: eq.pair_geometry(x, y, i, cfg), st.x, st.y, idx)
+
+    def wall_a(x, y, vx, vy, i):
+        win, ok = eq.wall_window(i, cfg, n, cfg.wall_pair_capacity)
+        wp = eq.pair_geometry(x, y, win, cfg)
+        return wp, eq.wall_velocity(wp, vx, vy, cfg)
+
+    wp, wv = timed("wall pass a (window + ghost velocity)", wall_a, st.x, st.y, st.vx, st.vy, idx)
+    p1 = timed(
+        "pass 1 (continuity, k, ρ*, C, ∇C, B⁻¹)",
+        lambda pr, vx, vy, rho: eq.pass_one(pr, vx, vy, rho, prm, cfg, detection=True),
+        pr,
+        wv.vx,
+        wv.vy,
+        st.rho,
+    )
+    tau = timed(
+        "Oldroyd-B update",
+        lambda t1, t2, t3, p1: eq.oldroyd_b_update(
+            t1, t2, t3, p1.kxx, p1.kxy, p1.kyx, p1.kyy, dt, prm
+        ),
+        st.txx,
+        st.txy,
+        st.tyy,
+        p1,
+    )
+    mg = timed(
+        "wall pass b (pressure, stress)",
+        lambda wp, wv, rho, t: eq.wall_pressure(wp, wv, rho, *t, prm, cfg),
+        wp,
+        wv,
+        st.rho,
+        tau,
+    )
+    nrm = timed("surface normals", lambda p1: eq.surface_normals(p1, prm, cfg, n), p1)
+    mu = eq.laplacian_viscosity(prm)
+    timed(
+        "pass 2 (momentum, scan test, ∇ρ, ∇τ)",
+        lambda pr, mg, nrm, s: eq.pass_two(pr, mg, nrm, s, mu, prm, cfg, need_gradients=True),
+        pr,
+        mg,
+        nrm,
+        st.surface,
+    )
+    rates = jax.jit(lambda s, i: it.evaluate(s, i, prm, cfg, dt))(st, idx)
+    fl = jnp.arange(n) < cfg.n_fluid
+    timed("shift + Taylor correction", lambda s, r: it.shift(s, r, prm, cfg, dt, fl), st, rates)
+    timed("evaluate (all passes)", lambda s, i: it.evaluate(s, i, prm, cfg, dt), st, idx)
+    return {
+        "case": "drop step",
+        "dx": dx,
+        "dtype": jnp.dtype(dtype).name,
+        "n_fluid": cfg.n_fluid,
+        "n_wall": cfg.n_wall,
+        "neighbour_capacity": int(idx.shape[1]),
+        "steps": steps,
+        "rebuilds_in_timed_steps": int(n_rebuild),
+        "overflow": overflow,
+        "compile_s": t_compile,
+        "step_ms": 1e3 * t_full / steps,
+        "fluid_particle_steps_per_s": cfg.n_fluid * steps / t_full,
+        "parts_ms": {k: 1e3 * v for k, v in parts.items()},
+    }
+
+
+def bare_case(n_target, dx, dtype, steps, repeats):
+    """Bare Newtonian WCSPH step (summation density; pressure + Morris viscosity), periodic box."""
+    from jax_md import partition, space
+
+    from vesph_jax.kernels import cubic_dw, cubic_w
+
+    side = int(round(np.sqrt(n_target)))
+    n = side * side
+    L = side * dx
+    h = 1.5 * dx
+    rc = 2.0 * h
+    rho0, c, eta = 1000.0, 12.5, 0.4
+    m = rho0 * dx * dx
+    s = (np.arange(side) + 0.5) * dx
+    gx, gy = np.meshgrid(s, s)
+    x0, y0 = gx.ravel(), gy.ravel()
+    k = 2 * np.pi / L
+    vx0 = np.sin(k * x0) * np.cos(k * y0)  # Taylor–Green vortex, 1 m/s
+    vy0 = -np.cos(k * x0) * np.sin(k * y0)
+    box = jnp.asarray([L, L], dtype)
+    disp, _ = space.periodic(box)
+    fns = partition.neighbor_list(
+        disp, box, r_cutoff=rc, dr_threshold=0.5 * dx, format=partition.OrderedSparse
+    )
+    pos = jnp.asarray(np.stack([x0, y0], 1), dtype)
+    nbrs = fns.allocate(pos)
+    dt = jnp.asarray(0.25 * h / (c + 1.5), dtype)
+
+    def passes(x, y, vx, vy, idx):
+        i = jnp.minimum(idx[0], n - 1)
+        j = jnp.minimum(idx[1], n - 1)
+        ex = (idx[0] < n) & (idx[1] < n)
+        ddx = x[i] - x[j]
+        ddy = y[i] - y[j]
+        ddx = ddx - L * jnp.round(ddx / L)
+        ddy = ddy - L * jnp.round(ddy / L)
+        r2 = ddx * ddx + ddy * ddy
+        valid = ex & (r2 < rc * rc) & (r2 > 0)
+        r = jnp.sqrt(jnp.where(valid, r2, 1.0))
+        w = jnp.where(valid, cubic_w(r, h), 0.0)
+        dw = jnp.where(valid, cubic_dw(r, h), 0.0)
+        si = jnp.where(ex, idx[0], n)
+        sj = jnp.where(ex, idx[1], n)
+        rho = m * cubic_w(jnp.zeros((), dtype), h) + jnp.zeros((n,), dtype)
+        rho = rho.at[si].add(m * w, mode="drop").at[sj].add(m * w, mode="drop")
+        p = c * c * (rho - rho0)
+        pr = p / (rho * rho)
+        f = dw / r
+        visc = 2.0 * eta * dw * r / (rho[i] * rho[j] * (r2 + 0.01 * h * h))
+        a = -(pr[i] + pr[j]) * f
+        fx = m * (a * ddx + visc * (vx[i] - vx[j]))
+        fy = m * (a * ddy + visc * (vy[i] - vy[j]))
+        cols = jnp.stack([fx, fy], -1)
+        acc = jnp.zeros((n, 2), dtype).at[si].add(cols, mode="drop").at[sj].add(-cols, mode="drop")
+        return acc[:, 0], acc[:, 1]
+
+    def run(x, y, vx, vy, nb, nsteps):
+        def body(_, cr):
+            x, y, vx, vy, ax, ay, nb = cr
+            vx = vx + 0.5 * dt * ax
+            vy = vy + 0.5 * dt * ay
+            x = jnp.mod(x + dt * vx, L)
+            y = jnp.mod(y + dt * vy, L)
+            nb = nb.update(jnp.stack([x, y], -1))
+            ax, ay = passes(x, y, vx, vy, nb.idx)
+            return x, y, vx + 0.5 * dt * ax, vy + 0.5 * dt * ay, ax, ay, nb
+
+        z = jnp.zeros((n,), dtype)
+        return jax.lax.fori_loop(0, nsteps, body, (x, y, vx, vy, z, z, nb))
+
+    args = (
+        jnp.asarray(x0, dtype),
+        jnp.asarray(y0, dtype),
+        jnp.asarray(vx0, dtype),
+        jnp.asarray(vy0, dtype),
+        nbrs,
+        steps,
+    )
+    comp, t_compile = _compile(run, *args)
+    t, out = _median_time(comp, args, repeats)
+    return {
+        "case": "bare two-pass Newtonian step (the limit)",
+        "dx": dx,
+        "dtype": jnp.dtype(dtype).name,
+        "n": n,
+        "steps": steps,
+        "overflow": bool(out[-1].did_buffer_overflow),
+        "compile_s": t_compile,
+        "step_ms": 1e3 * t / steps,
+        "particle_steps_per_s": n * steps / t,
+    }
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--dx", type=float, nargs="+", default=[4e-4])
+    ap.add_argument("--precision", nargs="+", default=["float64", "float32"])
+    ap.add_argument("--steps", type=int, default=200)
+    ap.add_argument("--warm-steps", type=int, default=600)
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--tag", default="")
+    ap.add_argument("--no-write", action="store_true")
+    args = ap.parse_args(argv)
+    if args.quick:
+        args.steps, args.warm_steps, args.repeats = 50, 100, 2
+    if "float64" in args.precision:
+        jax.config.update("jax_enable_x64", True)
+    results = []
+    for prec in args.precision:
+        dtype = jnp.float64 if prec == "float64" else jnp.float32
+        for dx in args.dx:
+            d = drop_case(dx, dtype, args.steps, args.warm_steps, args.repeats)
+            b = bare_case(d["n_fluid"], dx, dtype, args.steps, args.repeats)
+            d["ratio_to_limit"] = d["fluid_particle_steps_per_s"] / b["particle_steps_per_s"]
+            results += [d, b]
+            print(
+                f"{prec} dx={dx:g}: drop step {d['step_ms']:.2f} ms "
+                f"({d['fluid_particle_steps_per_s'] / 1e3:.0f} k fluid-particle-steps/s, "
+                f"N_f={d['n_fluid']}, N_w={d['n_wall']}, {d['rebuilds_in_timed_steps']} rebuilds"
+                f" in {d['steps']} steps, compile {d['compile_s']:.1f} s); bare step "
+                f"{b['step_ms']:.2f} ms ({b['particle_steps_per_s'] / 1e3:.0f} k particle-steps/s,"
+                f" N={b['n']}); ratio {d['ratio_to_limit']:.2f}",
+                flush=True,
+            )
+            for k, v in d["parts_ms"].items():
+                print(f"    {k:42s} {v:7.3f} ms", flush=True)
+    meta = {
+        "command": " ".join([Path(sys.argv[0]).name] + (argv or sys.argv[1:])),
+        "device": str(jax.devices()[0]),
+        "platform": platform.platform(),
+        "processor": platform.processor(),
+        "jax": jax.__version__,
+        "date": time.strftime("%Y-%m-%d %H:%M:%S"),
+    }
+    if not args.no_write:
+        out = (
+            Path(__file__).parent
+            / "results"
+            / f"step_speed{'_' + args.tag if args.tag else ''}.json"
+        )
+        out.write_text(json.dumps({"meta": meta, "results": results}, indent=1))
+        print("wrote", out)
+
+
+if __name__ == "__main__":
+    main()

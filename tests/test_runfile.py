@@ -1,0 +1,108 @@
+"""Run files (TOML with the `vesph run` flag names): round trip, errors, precedence, and the
+resolved configuration stored in a run's HDF5 file reloading to the same run."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import h5py
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from vesph_jax import runfile
+from vesph_jax.cli import _apply_config, build_parser, main, options_from_args
+from vesph_jax.drop_run import DROP_SOLVER_DEFAULTS, RunOptions
+
+
+def _built_config(opts: RunOptions):
+    cfg, _ = opts.drop().build(
+        jnp.float64, shifting=opts.shifting, **{**DROP_SOLVER_DEFAULTS, **opts.solver}
+    )
+    return cfg
+
+
+def test_round_trip_resolves_to_the_same_run():
+    opts = RunOptions(
+        re=0.5,
+        wi=2.0,
+        beta=0.05,
+        dx=8e-4,
+        t_end=3.0,
+        dt=2e-6,
+        precision="float64",
+        shifting=False,
+        save_every=0.2,
+        scene={"c": 25.0, "height": 1.5},
+        solver={"shift_band": False, "wall_stress": "zero"},
+    )
+    text = runfile.to_text(*runfile.resolved(opts))
+    back = runfile.options_from(*runfile.parse_text(text))
+    back.validate()
+    assert runfile.resolved(back) == runfile.resolved(opts)
+    assert back.drop() == opts.drop()
+    assert _built_config(back) == _built_config(opts)
+    assert (back.dt, back.save_every, back.shifting) == (2e-6, 0.2, False)
+
+
+@pytest.mark.parametrize(
+    "text,needle",
+    [
+        ("t_end = 6", "did you mean 't-end'"),
+        ("reynolds = 5", "unknown key 'reynolds'"),
+        ("shift_a = 2", "put it under [set]"),
+        ("[set]\nshift_aa = 2", "did you mean 'shift_a'"),
+        ('re = "five"', "re: expected a number"),
+        ("shifting = 1", "shifting: expected a boolean"),
+        ("re = nan", "must be a finite number"),
+        ("re = [", "not valid TOML"),
+    ],
+)
+def test_bad_run_files(text, needle):
+    with pytest.raises(runfile.RunFileError, match=None) as e:
+        runfile.parse_text(text, "x.toml")
+    assert needle in str(e.value)
+
+
+def test_cli_refuses_a_bad_run_file_in_one_line(tmp_path, capsys):
+    p = tmp_path / "bad.toml"
+    p.write_text("re = 5\nbeta_ = 0.1\n")
+    assert main(["run", "--config", str(p), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "did you mean 'beta'" in err
+
+
+def test_command_line_overrides_the_file(tmp_path):
+    p = tmp_path / "run.toml"
+    p.write_text('re = 2.0\nwi = 0.5\nout = "%s"\n[set]\nshift_a = 2.0\n' % (tmp_path / "a.h5"))
+    argv = ["run", "--config", str(p), "--re", "3", "--set", "shift_a=4"]
+    parser = build_parser()
+    args = _apply_config(parser, argv, str(p))
+    opts, out, _ = options_from_args(args)
+    assert (opts.re, opts.wi, opts.scene["shift_a"]) == (3.0, 0.5, 4.0)
+    assert out == str(tmp_path / "a.h5")
+
+
+def test_run_file_stored_in_hdf5_reloads_to_the_same_run(tmp_path):
+    """A tiny real run through the CLI; its stored configuration reruns to identical series."""
+    out1, out2 = tmp_path / "a.h5", tmp_path / "b.h5"
+    small = [
+        "--dx",
+        "1e-3",
+        "--t-end",
+        "0.2",
+        "--set",
+        "save_every=0.1",
+        "--set",
+        "c=20",
+        "--quiet",
+    ]
+    assert main(["run", *small, "--out", str(out1), "--no-png"]) == 0
+    flags, settings = runfile.load(str(out1))
+    assert flags["dx"] == 1e-3 and settings["c"] == 20.0
+    assert main(["run", "--config", str(out1), "--out", str(out2), "--no-png", "--quiet"]) == 0
+    with h5py.File(out1) as f1, h5py.File(out2) as f2:
+        assert f1.attrs["config_toml"] == f2.attrs["config_toml"]
+        for name in ("T", "spread", "height"):
+            np.testing.assert_array_equal(f1["series"][name][()], f2["series"][name][()])
+        np.testing.assert_array_equal(f1["particles"]["x"][()], f2["particles"]["x"][()])
