@@ -60,7 +60,7 @@ def _compile(fn, *args):
 def drop_case(dx, dtype, steps, warm_steps, repeats):
     from vesph_jax import equations as eq
     from vesph_jax import integrator as it
-    from vesph_jax.drop_run import DROP_SOLVER_DEFAULTS, choose_dt, RunOptions
+    from vesph_jax.drop_run import DROP_SOLVER_DEFAULTS, RunOptions, choose_dt
     from vesph_jax.neighbours import list_positions
     from vesph_jax.scenes.drop import DropImpact
 

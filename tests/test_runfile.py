@@ -3,8 +3,6 @@ resolved configuration stored in a run's HDF5 file reloading to the same run."""
 
 from __future__ import annotations
 
-import dataclasses
-
 import h5py
 import jax.numpy as jnp
 import numpy as np

@@ -227,7 +227,7 @@ def _write(f, result, command_line: list[str]) -> None:
     a = _Attrs(f)
     a["format"] = "vesph_jax drop-impact run"
     a["format_version"] = FORMAT_VERSION
-    a["created"] = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+    a["created"] = datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
     a["command_line"] = " ".join(command_line)
     a["command_argv"] = list(command_line)
     scene_fields = dataclasses.asdict(scene)

@@ -168,8 +168,8 @@ def _toml_value(v) -> str:
 
 def resolved(opts, out: str | None = None, png: str | None = None) -> tuple[dict, dict]:
     """(flags, settings) of a `RunOptions` with every scene, solver and run choice made explicit."""
-    from .drop_run import DROP_SOLVER_DEFAULTS, RUN_CHOICES, SCENE_CHOICES, SOLVER_CHOICES
     from .config import SolverConfig
+    from .drop_run import DROP_SOLVER_DEFAULTS, RUN_CHOICES, SCENE_CHOICES, SOLVER_CHOICES
 
     flags = {
         "re": float(opts.re),
