@@ -57,7 +57,7 @@ def _compile(fn, *args):
     return c, time.perf_counter() - t0
 
 
-def drop_case(dx, dtype, steps, warm_steps, repeats):
+def drop_case(dx, dtype, steps, warm_steps, repeats, parts=True, solver=None):
     from vesph_jax import equations as eq
     from vesph_jax import integrator as it
     from vesph_jax.drop_run import DROP_SOLVER_DEFAULTS, RunOptions, choose_dt
@@ -65,7 +65,7 @@ def drop_case(dx, dtype, steps, warm_steps, repeats):
     from vesph_jax.scenes.drop import DropImpact
 
     scene = DropImpact(dx=dx, height=0.5 + 1.0 * dx / 0.02)  # lowest particle just above wall
-    cfg, st0 = scene.build(dtype, **DROP_SOLVER_DEFAULTS)
+    cfg, st0 = scene.build(dtype, **{**DROP_SOLVER_DEFAULTS, **(solver or {})})
     prm = scene.params(dtype)
     dt, info = choose_dt(RunOptions(dx=dx), scene, cfg.h)
     # impact speed as from the default height (the drop starts touching the wall)
@@ -93,6 +93,23 @@ def drop_case(dx, dtype, steps, warm_steps, repeats):
     t_full, (s_end, nb_end, n_rebuild) = _median_time(full, (st, nbrs, steps), repeats)
     overflow = bool(nb_end.did_buffer_overflow)
 
+    result = {
+        "case": "drop step",
+        "dx": dx,
+        "dtype": jnp.dtype(dtype).name,
+        "n_fluid": cfg.n_fluid,
+        "n_wall": cfg.n_wall,
+        "neighbour_capacity": int(nbrs.idx.shape[1]),
+        "steps": steps,
+        "rebuilds_in_timed_steps": int(n_rebuild),
+        "overflow": overflow,
+        "compile_s": t_compile,
+        "step_ms": 1e3 * t_full / steps,
+        "fluid_particle_steps_per_s": cfg.n_fluid * steps / t_full,
+    }
+    if not parts:
+        result["parts_ms"] = {}
+        return result
     # ---- parts, each jitted alone on the spreading state ----
     n = st.n
     idx = nbrs.idx
@@ -156,21 +173,8 @@ def drop_case(dx, dtype, steps, warm_steps, repeats):
     fl = jnp.arange(n) < cfg.n_fluid
     timed("shift + Taylor correction", lambda s, r: it.shift(s, r, prm, cfg, dt, fl), st, rates)
     timed("evaluate (all passes)", lambda s, i: it.evaluate(s, i, prm, cfg, dt), st, idx)
-    return {
-        "case": "drop step",
-        "dx": dx,
-        "dtype": jnp.dtype(dtype).name,
-        "n_fluid": cfg.n_fluid,
-        "n_wall": cfg.n_wall,
-        "neighbour_capacity": int(idx.shape[1]),
-        "steps": steps,
-        "rebuilds_in_timed_steps": int(n_rebuild),
-        "overflow": overflow,
-        "compile_s": t_compile,
-        "step_ms": 1e3 * t_full / steps,
-        "fluid_particle_steps_per_s": cfg.n_fluid * steps / t_full,
-        "parts_ms": {k: 1e3 * v for k, v in parts.items()},
-    }
+    result["parts_ms"] = {k: 1e3 * v for k, v in parts.items()}
+    return result
 
 
 def bare_case(n_target, dx, dtype, steps, repeats):

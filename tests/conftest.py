@@ -76,3 +76,17 @@ def layer_simulator():
     """Factory: `layer_simulator(**cfg_options)` → dict(scene, cfg, st0, prm, sim, dt, active,
     v_bound) for the spec §8 hydrostatic layer; compiled simulators are shared by the session."""
     return _LayerCache()
+
+
+#: `vesph run` arguments of the tiny CLI run shared by the file-format tests (Δx = d₀/20, T ≤ 0.2).
+TINY_RUN_ARGS = ["--dx", "1e-3", "--t-end", "0.2", "--set", "save_every=0.1", "--set", "c=20"]
+
+
+@pytest.fixture(scope="session")
+def tiny_run_file(tmp_path_factory):
+    """Path of the HDF5 file of a tiny `vesph run` (written once per session)."""
+    from vesph_jax.cli import main
+
+    out = tmp_path_factory.mktemp("tiny") / "tiny.h5"
+    assert main(["run", *TINY_RUN_ARGS, "--quiet", "--out", str(out), "--no-png"]) == 0
+    return out

@@ -81,21 +81,9 @@ def test_command_line_overrides_the_file(tmp_path):
     assert out == str(tmp_path / "a.h5")
 
 
-def test_run_file_stored_in_hdf5_reloads_to_the_same_run(tmp_path):
+def test_run_file_stored_in_hdf5_reloads_to_the_same_run(tmp_path, tiny_run_file):
     """A tiny real run through the CLI; its stored configuration reruns to identical series."""
-    out1, out2 = tmp_path / "a.h5", tmp_path / "b.h5"
-    small = [
-        "--dx",
-        "1e-3",
-        "--t-end",
-        "0.2",
-        "--set",
-        "save_every=0.1",
-        "--set",
-        "c=20",
-        "--quiet",
-    ]
-    assert main(["run", *small, "--out", str(out1), "--no-png"]) == 0
+    out1, out2 = tiny_run_file, tmp_path / "b.h5"
     flags, settings = runfile.load(str(out1))
     assert flags["dx"] == 1e-3 and settings["c"] == 20.0
     assert main(["run", "--config", str(out1), "--out", str(out2), "--no-png", "--quiet"]) == 0

@@ -384,6 +384,7 @@ def format_summary(res, out: str, png: str | None) -> str:
     else:
         lines.append("  warnings         none")
     lines.append(f"  output           {out}")
+    lines.append(f"  paraview         {os.path.splitext(out)[0] + '.xdmf'}")
     if png:
         lines.append(f"  plot             {png}")
     return "\n".join(lines)

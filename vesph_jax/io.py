@@ -186,6 +186,9 @@ def _write(f, result, command_line: list[str]) -> None:
     ds.attrs["definition"] = "p = c^2 (rho - rho0)"
     _dataset(gp, "id", np.arange(n_fluid, dtype=np.int64))
     _dataset(gp, "T", T)
+    gv = f.create_group("paraview")
+    gv.attrs["description"] = "helpers of the XDMF description (see vesph_jax.paraview)"
+    gv.create_dataset("zero", data=np.zeros(n_fluid, dtype=np.asarray(fields["x"]).dtype))
 
     # series ----------------------------------------------------------------------------------
     gs = f.create_group("series")
@@ -258,11 +261,12 @@ def _write(f, result, command_line: list[str]) -> None:
     a.finish()
 
 
-def write_run(path, result, command_line: list[str] | None = None) -> str:
+def write_run(path, result, command_line: list[str] | None = None, *, xdmf: bool = True) -> str:
     """Write `result` (a `drop_run.DropResult`) to the HDF5 file `path`; returns the path.
 
     The file appears atomically: it is written to a temporary file in the same directory and
-    renamed over `path` only when complete.
+    renamed over `path` only when complete. With `xdmf`, the ParaView description `path` with
+    suffix `.xdmf` is written next to it (`paraview.write_xdmf`).
     """
     import h5py
 
@@ -285,6 +289,10 @@ def write_run(path, result, command_line: list[str] | None = None) -> str:
         except OSError:
             pass
         raise
+    if xdmf:
+        from .paraview import write_xdmf
+
+        write_xdmf(path)
     return path
 
 

@@ -1,0 +1,51 @@
+"""The XDMF description of a run file, read back with VTK's own Xdmf reader (the `vtk` wheel from
+PyPI, which is what ParaView's "Xdmf Reader" is built on)."""
+
+from __future__ import annotations
+
+import h5py
+import numpy as np
+import pytest
+
+vtk_xdmf = pytest.importorskip("vtkmodules.vtkIOXdmf2", reason="the vtk wheel (test extra)")
+
+
+def test_vtk_reads_every_time_step_and_field(tiny_run_file):
+    from vtkmodules.util.numpy_support import vtk_to_numpy
+    from vtkmodules.vtkCommonExecutionModel import vtkStreamingDemandDrivenPipeline as pipeline
+
+    xdmf = tiny_run_file.with_suffix(".xdmf")
+    assert xdmf.exists(), "write_run writes the XDMF file next to the HDF5 file"
+    reader = vtk_xdmf.vtkXdmfReader()
+    reader.SetFileName(str(xdmf))
+    reader.UpdateInformation()
+    times = reader.GetOutputInformation(0).Get(pipeline.TIME_STEPS())
+    with h5py.File(tiny_run_file) as f:
+        T = f["particles/T"][()]
+        data = {
+            k: f["particles"][k][()]
+            for k in ("x", "y", "vx", "vy", "rho", "p", "txx", "txy", "tyy", "surface")
+        }
+    assert len(times) == T.size >= 3
+    np.testing.assert_allclose(times, T, rtol=1e-12)
+    n = data["x"].shape[1]
+    moved = 0.0
+    for k, t in enumerate(times):
+        reader.UpdateTimeStep(t)
+        grid = reader.GetOutputDataObject(0)
+        assert grid.GetNumberOfPoints() == n
+        pts = vtk_to_numpy(grid.GetPoints().GetData())
+        np.testing.assert_array_equal(pts[:, 0], data["x"][k])
+        np.testing.assert_array_equal(pts[:, 1], data["y"][k])
+        np.testing.assert_array_equal(pts[:, 2], 0.0)
+        pd = grid.GetPointData()
+        for name, arr in data.items():
+            if name in ("x", "y"):
+                continue
+            np.testing.assert_array_equal(vtk_to_numpy(pd.GetArray(name)), arr[k], err_msg=name)
+        vel = vtk_to_numpy(pd.GetArray("velocity"))
+        np.testing.assert_array_equal(vel[:, 0], data["vx"][k])
+        np.testing.assert_array_equal(vel[:, 1], data["vy"][k])
+        np.testing.assert_array_equal(vtk_to_numpy(pd.GetArray("id")), np.arange(n))
+        moved = max(moved, float(np.abs(pts[:, 1] - data["y"][0]).max()))
+    assert moved > 0  # the time steps are distinct states, not one row repeated
