@@ -63,6 +63,10 @@ class SolverConfig:
         artificial_viscosity: α of Monaghan (1992)'s artificial viscosity (0: off) [choice].
         wall_suction: allow negative extrapolated wall pressure (Adami et al. 2012 as is);
             False clamps p_w ≥ 0 so that the fluid can leave the wall [choice].
+        wall_adhesion: False keeps only the repulsive part of the normal stress force (pressure,
+            polymer and artificial stress) of each wall particle on a fluid particle, so the wall
+            can push the fluid but never pull it (no adhesion; with `wall_suction=False` this
+            lets a drop leave the wall) [choice].
         wall_normal_ghost: normal component of the ghost velocity of a (horizontal) wall:
             "mirror" (v_g = −ṽ, Adami et al. 2012) or "free" (v_g,n = +ṽ_n: no viscous coupling
             normal to the wall) [choice].
@@ -101,6 +105,7 @@ class SolverConfig:
     gradient_correction: bool = False
     artificial_viscosity: float = 0.0
     wall_suction: bool = True
+    wall_adhesion: bool = True
     wall_normal_ghost: str = "mirror"
     wall_slip: bool = False
 

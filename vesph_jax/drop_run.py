@@ -53,6 +53,7 @@ SOLVER_CHOICES = {
     "gradient_correction": bool,
     "artificial_viscosity": float,
     "wall_suction": bool,
+    "wall_adhesion": bool,
     "wall_normal_ghost": str,
     "wall_slip": bool,
 }

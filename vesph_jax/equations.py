@@ -526,6 +526,11 @@ def pass_two(
         ayy = ayy + fn * (ryy[i] + ryy[j])
     fx = axx * gx + axy * gy
     fy = axy * gx + ayy * gy
+    if not cfg.wall_adhesion:
+        # a wall can push but not pull: the normal (y) part of the stress force of a wall
+        # particle on a fluid particle is kept only where it points away from the wall [choice]
+        sgn = jnp.where(pr.dy >= 0, 1.0, -1.0)  # wall below i: +1, wall above i: -1
+        fy = jnp.where((~pr.fj) & (fy * sgn < 0), 0.0, fy)
     visc = (2.0 * mu) * pr.dwr / (mg.rho[i] * mg.rho[j] * (pr.r * pr.r + 0.01 * cfg.h * cfg.h))
     if cfg.artificial_viscosity > 0:
         # Monaghan (1992) artificial viscosity for approaching pairs:

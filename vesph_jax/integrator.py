@@ -230,18 +230,23 @@ def initialise(st: ParticleState, nbrs, prm: FluidParams, cfg: SolverConfig) -> 
     )
 
 
-def step(st: ParticleState, nbrs, prm: FluidParams, cfg: SolverConfig, dt):
-    """One kick-drift-kick step (see module docstring). Returns (state, nbrs, rates, rebuilt)."""
+def drift(st: ParticleState, cfg: SolverConfig, dt) -> ParticleState:
+    """Steps 1–2 of the step: the opening half kick and the drift (fluid only; periodic wrap)."""
     fluid = jnp.arange(st.n) < cfg.n_fluid
     hdt = 0.5 * dt
     vxh = jnp.where(fluid, st.vx + hdt * st.ax, 0.0)
     vyh = jnp.where(fluid, st.vy + hdt * st.ay, 0.0)
     s = dataclasses.replace(st, x=st.x + dt * vxh, y=st.y + dt * vyh, vx=vxh, vy=vyh)
-    s = _wrap(s, cfg)
-    old_ref = nbrs.reference_position
-    nbrs = nbrs.update(list_positions(s.x, s.y, cfg))
-    rebuilt = jnp.any(nbrs.reference_position != old_ref)
-    rates = evaluate(s, nbrs.idx, prm, cfg, dt)
+    return _wrap(s, cfg)
+
+
+def advance(st: ParticleState, s: ParticleState, idx, prm: FluidParams, cfg: SolverConfig, dt):
+    """Steps 3–6 on the drifted state `s` with the (updated) neighbour index array `idx`.
+
+    Returns (state at n+1, rates)."""
+    fluid = jnp.arange(st.n) < cfg.n_fluid
+    hdt = 0.5 * dt
+    rates = evaluate(s, idx, prm, cfg, dt)
     p2 = rates.p2
     txx, txy, tyy = rates.tau
     s = dataclasses.replace(
@@ -250,8 +255,8 @@ def step(st: ParticleState, nbrs, prm: FluidParams, cfg: SolverConfig, dt):
         txx=txx,
         txy=txy,
         tyy=tyy,
-        vx=jnp.where(fluid, vxh + hdt * p2.ax, 0.0),
-        vy=jnp.where(fluid, vyh + hdt * p2.ay, 0.0),
+        vx=jnp.where(fluid, s.vx + hdt * p2.ax, 0.0),
+        vy=jnp.where(fluid, s.vy + hdt * p2.ay, 0.0),
         ax=jnp.where(fluid, p2.ax, 0.0),
         ay=jnp.where(fluid, p2.ay, 0.0),
         surface=rates.surface.astype(s.x.dtype),
@@ -261,6 +266,16 @@ def step(st: ParticleState, nbrs, prm: FluidParams, cfg: SolverConfig, dt):
     if cfg.shifting:
         s = shift(s, rates, prm, cfg, dt, fluid)
         s = _wrap(s, cfg)
+    return s, rates
+
+
+def step(st: ParticleState, nbrs, prm: FluidParams, cfg: SolverConfig, dt):
+    """One kick-drift-kick step (see module docstring). Returns (state, nbrs, rates, rebuilt)."""
+    s = drift(st, cfg, dt)
+    old_ref = nbrs.reference_position
+    nbrs = nbrs.update(list_positions(s.x, s.y, cfg))
+    rebuilt = jnp.any(nbrs.reference_position != old_ref)
+    s, rates = advance(st, s, nbrs.idx, prm, cfg, dt)
     return s, nbrs, rates, rebuilt
 
 

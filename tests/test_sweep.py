@@ -1,0 +1,64 @@
+"""Vmapped sweeps (`batch`, `sweep`): a batch equals its members run one by one with the batch's
+Δt, the Newtonian corner is NaN-free inside a batch, and the rebuild is decided per batch."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from vesph_jax.drop_run import RunOptions, run_drop
+from vesph_jax.sweep import run_sweep, validate_members
+
+# the drop starts 0.05 d0 above the wall, so these few steps include the impact
+BASE = dict(
+    dx=1e-3, t_end=0.3, save_every=0.1, precision="float64", scene={"height": 0.55, "c": 20.0}
+)
+POINTS = [(5.0, 1.0, 0.1), (5.0, 0.0, 1.0), (1.0, 2.0, 0.05)]
+
+
+@pytest.fixture(scope="module")
+def sweep():
+    return run_sweep(RunOptions(**BASE), points=POINTS)
+
+
+def test_batch_equals_single_runs(sweep):
+    """Equal to round-off: vmapped XLA code sums in another order, and 300 steps through an
+    impact amplify that to ~1e-9 relative in a few particles; 1e-8 of the field's scale."""
+    assert sweep.T.size == 4
+    for k, (re, wi, beta) in enumerate(POINTS):
+        single = run_drop(RunOptions(**BASE, re=re, wi=wi, beta=beta, dt=sweep.dt))
+        assert single.dt == sweep.dt
+        for name in ("x", "y", "vx", "vy", "rho", "txx", "txy", "tyy"):
+            a, b = sweep.fields[name][k], single.fields[name]
+            scale = np.abs(b).max() + 1e-30
+            np.testing.assert_allclose(a, b, rtol=0, atol=1e-8 * scale, err_msg=f"{k} {name}")
+        np.testing.assert_allclose(sweep.spread[k], single.spread, rtol=1e-10)
+        # the batch rebuilds when any member needs it: at least as often as each member
+        assert sweep.monitor["n_rebuild"][k].sum() >= single.monitor["n_rebuild"].sum()
+
+
+def test_newtonian_corner_in_a_batch(sweep):
+    k = POINTS.index((5.0, 0.0, 1.0))
+    for name in ("x", "vx", "rho", "txx"):
+        assert np.all(np.isfinite(sweep.fields[name][k]))
+    assert np.all(sweep.fields["txx"][k] == 0.0)
+
+
+def test_one_dt_the_smallest_members(sweep):
+    assert sweep.dt <= min(sweep.dt_members) * (1 + 1e-12)
+    assert sweep.members["re"].tolist() == [p[0] for p in POINTS]
+
+
+@pytest.mark.parametrize(
+    "points,needle",
+    [
+        ([(0.0, 1.0, 0.1)], "Re must be > 0"),
+        ([(1.0, -1, 0.1)], "Wi must be >= 0"),
+        ([(1.0, 1.0, 1.5)], "beta must lie in [0, 1]"),
+        ([], "no members"),
+    ],
+)
+def test_bad_members_refused(points, needle):
+    with pytest.raises(ValueError, match=None) as e:
+        validate_members(points)
+    assert needle in str(e.value)

@@ -1,0 +1,273 @@
+"""Vmapped batches: B runs of one scene with different `FluidParams` as one compiled program.
+
+The members share the static configuration, the particle count, Δt (the smallest member's), the
+save grid and one neighbour-list capacity. Their states, parameters and neighbour lists carry a
+leading batch axis. The step is `integrator.step` with the neighbour update hoisted out of the
+vmap:
+
+    s      = vmap(drift)(states)                        # kick + drift, per member
+    need   = vmap(moved more than skin/2)(lists, s)     # (B,) booleans
+    lists  = lax.cond(any(need), vmap(update), keep)    # one decision for the whole batch
+    states = vmap(advance)(states, s, lists.idx, params)
+
+Under `vmap`, jax-md's own `lax.cond` in `update` becomes a `select` that computes a rebuild for
+every member at every step (see `../shared/jax-stack-notes.md`); here the rebuild is computed only
+at steps where some member needs it, and inside it each member still keeps its old list unless
+its own particles moved (jax-md's per-member criterion), so every member sees exactly the lists a
+single run would: a batch equals its members run one by one (to round-off).
+
+Overflow is checked after each chunk for the whole batch: on overflow the lists are reallocated
+for the worst member (one capacity for all) and the chunk is redone from its start.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import integrator as it
+from .config import SolverConfig
+from .neighbours import did_overflow, list_positions, neighbour_fns
+from .parameters import FluidParams
+from .state import ParticleState
+
+
+def stack(trees: Sequence[Any]):
+    """Stack pytrees of identical structure along a new leading (batch) axis."""
+    return jax.tree.map(lambda *xs: jnp.stack(xs), *trees)
+
+
+def unstack(tree, b: int):
+    return [jax.tree.map(lambda x, k=k: x[k], tree) for k in range(b)]
+
+
+def needs_rebuild(nbrs, pos, cfg: SolverConfig):
+    """jax-md's criterion: some particle moved more than skin/2 since the list was built."""
+    d = pos - nbrs.reference_position
+    box = jnp.asarray(cfg.box, pos.dtype)
+    d = d - box * jnp.round(d / box)  # the list's box is periodic (neighbours.neighbour_fns)
+    thr = 0.5 * cfg.skin * cfg.dx
+    return jnp.any(jnp.sum(d * d, axis=-1) > thr * thr)
+
+
+def batch_step(sts: ParticleState, nbrs, prms: FluidParams, cfg: SolverConfig, dt):
+    """One step of every member; the neighbour rebuild is decided once for the batch."""
+    s = jax.vmap(lambda st: it.drift(st, cfg, dt))(sts)
+    pos = jax.vmap(lambda q: list_positions(q.x, q.y, cfg))(s)
+    need = jax.vmap(lambda nb, p: needs_rebuild(nb, p, cfg))(nbrs, pos)
+    rebuilt = jnp.any(need)
+    nbrs = jax.lax.cond(
+        rebuilt, lambda nb: jax.vmap(lambda b, p: b.update(p))(nb, pos), lambda nb: nb, nbrs
+    )
+    s, rates = jax.vmap(lambda st, q, idx, prm: it.advance(st, q, idx, prm, cfg, dt))(
+        sts, s, nbrs.idx, prms
+    )
+    return s, nbrs, rates, rebuilt
+
+
+def batch_interval(sts, nbrs, mons, prms, cfg: SolverConfig, dt, v_bound, n_steps):
+    """`n_steps` batch steps (traced trip count); returns the carry and the members' snapshots."""
+    dtype = sts.x.dtype
+    mons = jax.vmap(lambda m: it._fresh_monitor(dtype, m.err, m.err_step, m.warn))(mons)
+
+    def body(_, carry):
+        s, nb, m = carry
+        s, nb, rates, rebuilt = batch_step(s, nb, prms, cfg, dt)
+        m = jax.vmap(lambda s_, nb_, r_, p_, m_: it._checks(s_, nb_, r_, p_, cfg, v_bound, m_))(
+            s, nb, rates, prms, m
+        )
+        m = m._replace(n_rebuild=m.n_rebuild + rebuilt.astype(jnp.int32))
+        return s, nb, m
+
+    sts, nbrs, mons = jax.lax.fori_loop(0, n_steps, body, (sts, nbrs, mons))
+    nf = cfg.n_fluid
+    snap = {k: getattr(sts, k)[:, :nf] for k in it.SAVED_FIELDS}
+    snap["t"] = sts.t
+    return sts, nbrs, mons, snap
+
+
+@dataclasses.dataclass
+class BatchResult:
+    t: np.ndarray  # [n_save] save times [s] (common to the members)
+    fields: dict  # name -> [B, n_save, n_fluid]
+    monitor: dict  # name -> [B, n_save - 1]
+    dt: float
+    steps_per_save: int
+    n_steps: int
+    warnings: list  # per member: list of strings
+    timing: dict
+    capacity: int
+    reallocations: int
+
+
+class BatchSimulator:
+    """Compiled batch rollouts for one configuration, particle count and batch size."""
+
+    def __init__(self, cfg: SolverConfig, n: int, batch: int):
+        self.cfg, self.n, self.batch = cfg, n, batch
+        self.fns = neighbour_fns(cfg, n)
+        self._cache: dict = {}
+
+    def allocate(self, sts: ParticleState, extra_capacity: int = 0, max_tries: int = 8):
+        """One neighbour capacity for every member: allocate for the member with the most pairs,
+        then rebuild every member's list in it (raising the capacity until none overflows)."""
+        cfg = self.cfg
+        pos = [list_positions(sts.x[k], sts.y[k], cfg) for k in range(self.batch)]
+        sizes = [self.fns.allocate(p).max_occupancy for p in pos]
+        worst = int(np.argmax(sizes))
+        box = jnp.asarray(cfg.box, pos[0].dtype)
+        extra = extra_capacity
+        for _ in range(max_tries):
+            template = self.fns.allocate(pos[worst], extra_capacity=extra)
+            # a reference half a box away forces jax-md's update to rebuild in the template's buffers
+            lists = [
+                dataclasses.replace(template, reference_position=p + 0.5 * box).update(p)
+                if k != worst
+                else template
+                for k, p in enumerate(pos)
+            ]
+            if not any(bool(did_overflow(nb)) for nb in lists):
+                return stack(lists), extra
+            extra += max(1, int(np.ceil(0.25 * template.max_occupancy / self.n)))
+        raise it.SimulationError(it.ERR_OVERFLOW, 0, 0.0, "(allocating the batch's lists)")
+
+    def _chunk(self, nbrs, n_intervals: int, args):
+        """The AOT-compiled chunk for this list capacity (and the compile time, 0 if cached)."""
+        key = (nbrs.idx.shape, nbrs.cell_list_capacity, n_intervals)
+        if key not in self._cache:
+            t0 = time.perf_counter()
+            cfg = self.cfg
+
+            def run(sts, nb, mons, prms, dt, v_bound, n_steps):
+                def interval(carry, _):
+                    s, b, m = carry
+                    s, b, m, snap = batch_interval(s, b, m, prms, cfg, dt, v_bound, n_steps)
+                    return (s, b, m), (m, snap)
+
+                (sts, nb, mons), (ms, snaps) = jax.lax.scan(
+                    interval, (sts, nb, mons), None, length=n_intervals
+                )
+                return sts, nb, mons, ms, snaps
+
+            self._cache[key] = jax.jit(run).lower(*args).compile()
+            return self._cache[key], time.perf_counter() - t0
+        return self._cache[key], 0.0
+
+    def simulate(
+        self,
+        sts0: ParticleState,
+        prms: FluidParams,
+        *,
+        dt: float,
+        steps_per_save: int,
+        n_saves: int,
+        v_bound: float,
+        chunk_saves: int | None = None,
+        progress: Callable[[int, int, float], None] | None = None,
+        max_reallocations: int = 8,
+    ) -> BatchResult:
+        """Run the batch for `n_saves` save intervals (states and params with a batch axis)."""
+        cfg, b = self.cfg, self.batch
+        dtype = sts0.x.dtype
+        if chunk_saves is None:
+            chunk_saves = it._pick_chunk(n_saves, steps_per_save)
+        timing = {"compile": 0.0, "run": 0.0, "allocate": 0.0}
+        t0 = time.perf_counter()
+        nbrs, extra = self.allocate(sts0)
+        timing["allocate"] += time.perf_counter() - t0
+        t0 = time.perf_counter()
+        init = jax.jit(jax.vmap(lambda s, nb, p: it.initialise(s, nb, p, cfg)))
+        sts = jax.block_until_ready(init(sts0, nbrs, prms))
+        timing["compile"] += time.perf_counter() - t0
+        mons = stack([it.initial_monitor(dtype)] * b)
+        dt_a = jnp.asarray(dt, dtype)
+        vb = jnp.asarray(v_bound, dtype)
+        nst = jnp.asarray(steps_per_save, jnp.int32)
+        snaps_all, mons_all = [], []
+        done = reallocs = 0
+        while done < n_saves:
+            n_int = min(chunk_saves, n_saves - done)
+            args = (sts, nbrs, mons, prms, dt_a, vb, nst)
+            fn, ctime = self._chunk(nbrs, n_int, args)
+            timing["compile"] += ctime
+            t0 = time.perf_counter()
+            new_sts, new_nb, new_mons, ms, snaps = jax.block_until_ready(fn(*args))
+            timing["run"] += time.perf_counter() - t0
+            errs = np.asarray(new_mons.err)
+            if np.any(errs & it.ERR_OVERFLOW) and not np.any(errs & it.ERR_WALL_WINDOW):
+                reallocs += 1
+                if reallocs > max_reallocations:
+                    k = int(np.argmax(errs != 0))
+                    raise it.SimulationError(
+                        int(errs[k]),
+                        int(new_mons.err_step[k]),
+                        float(new_sts.t[k]),
+                        f"(member {k}, after {max_reallocations} reallocations)",
+                    )
+                t0 = time.perf_counter()
+                nbrs, extra = self.allocate(sts, extra_capacity=extra + max(1, extra // 2 + 2))
+                timing["allocate"] += time.perf_counter() - t0
+                continue
+            if np.any(errs):
+                k = int(np.argmax(errs != 0))
+                es = int(np.asarray(new_mons.err_step)[k])
+                raise it.SimulationError(
+                    int(errs[k]), es, float(sts0.t[k]) + es * dt, f"(batch member {k})"
+                )
+            sts, nbrs, mons = new_sts, new_nb, new_mons
+            snaps_all.append(jax.device_get(snaps))
+            mons_all.append(jax.device_get(ms))
+            done += n_int
+            if progress is not None:
+                progress(done, n_saves, float(np.asarray(sts.t)[0]))
+        nf = cfg.n_fluid
+        fields = {}
+        for k in it.SAVED_FIELDS:
+            first = np.asarray(getattr(sts0, k)[:, :nf])[:, None]
+            rest = [np.swapaxes(np.asarray(s[k]), 0, 1) for s in snaps_all]  # [B, n_int, nf]
+            fields[k] = np.concatenate([first] + rest, axis=1)
+        t = np.concatenate(
+            [[float(np.asarray(sts0.t)[0])]] + [np.asarray(s["t"])[:, 0] for s in snaps_all]
+        )
+        monitor = {
+            name: np.concatenate(
+                [np.swapaxes(np.asarray(getattr(m, name)), 0, 1) for m in mons_all], axis=1
+            )
+            for name in it.Monitor._fields
+        }
+        warn = np.asarray(mons.warn)
+        c = np.asarray(prms.c)
+        warnings = []
+        for k in range(b):
+            w = []
+            if warn[k] & it.WARN_SPEED:
+                w.append(
+                    f"speed exceeded the a-priori bound {v_bound:.4g} m/s used for the time step "
+                    f"(max {monitor['vmax'][k].max():.4g} m/s)"
+                )
+            if warn[k] & it.WARN_MACH:
+                w.append(
+                    f"Mach number above 0.1 (max {monitor['vmax'][k].max() / float(c[k]):.3f})"
+                )
+            warnings.append(w)
+        return BatchResult(
+            t=t,
+            fields=fields,
+            monitor=monitor,
+            dt=float(dt),
+            steps_per_save=steps_per_save,
+            n_steps=steps_per_save * n_saves,
+            warnings=warnings,
+            timing=timing,
+            capacity=int(nbrs.idx.shape[-1]),
+            reallocations=reallocs,
+        )
+
+
+__all__ = ["stack", "unstack", "needs_rebuild", "batch_step", "batch_interval", "BatchSimulator"]
