@@ -127,7 +127,7 @@ def run_sweep(
     wall = time.perf_counter() - t0
     T = res.t / base.time_scale
     spreads, heights, summaries = [], [], []
-    for k, m in enumerate(members):
+    for k in range(len(members)):
         sp, hh, _ = diagnostics.spread_and_height(
             res.fields["x"][k], res.fields["y"][k], d0=base.d0, dx=base.dx, h=cfg.h
         )
