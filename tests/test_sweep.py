@@ -62,3 +62,23 @@ def test_bad_members_refused(points, needle):
     with pytest.raises(ValueError, match=None) as e:
         validate_members(points)
     assert needle in str(e.value)
+
+
+def test_cli_sweep_file_layout(tmp_path):
+    import h5py
+
+    from vesph_jax.cli import main
+
+    out = tmp_path / "sw.h5"
+    args = ["--dx", "1e-3", "--t-end", "0.2", "--set", "save_every=0.1", "--set", "height=0.55"]
+    assert main(["sweep", *args, "--wi", "1,0", "--beta", "0.1", "--out", str(out), "--quiet"]) == 0
+    with h5py.File(out) as f:
+        n_t = f["series/T"].shape[0]
+        assert n_t == 3
+        assert f["series/spread"].shape == (2, n_t) and f["series/height"].shape == (2, n_t)
+        assert f["members/wi"][()].tolist() == [1.0, 0.0]
+        for k in ("re", "beta", "h_max", "spread_max"):
+            assert f["members"][k].shape == (2,)
+        assert np.all(np.isfinite(f["series/spread"][()]))
+        assert "config_toml" in f.attrs
+    assert out.with_suffix(".png").stat().st_size > 10_000

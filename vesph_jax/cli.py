@@ -58,6 +58,99 @@ def _dt_arg(text: str):
         ) from None
 
 
+def _add_run_flags(p, d: dict, *, lists: bool, out_default: str) -> None:
+    """The flags shared by `run` and `sweep` (`lists`: --re, --wi, --beta take comma lists)."""
+    num = _float_list if lists else float
+    p.add_argument(
+        "--re",
+        type=num,
+        default=d["re"],
+        help="Reynolds number rho0 V d0/eta0, > 0 (default: %(default)s)",
+    )
+    p.add_argument(
+        "--wi",
+        type=num,
+        default=d["wi"],
+        help="Weissenberg number lambda V/d0, >= 0 (default: %(default)s)",
+    )
+    p.add_argument(
+        "--beta",
+        type=num,
+        default=d["beta"],
+        help="viscosity ratio eta_s/eta0, in [0, 1] (default: %(default)s)",
+    )
+    p.add_argument(
+        "--dx",
+        type=float,
+        default=d["dx"],
+        help="particle spacing [m], < d0/5 (default: %(default)s)",
+    )
+    p.add_argument(
+        "--t-end",
+        type=float,
+        default=d["t_end"],
+        help="end time in units of d0/V, > 0 (default: %(default)s)",
+    )
+    p.add_argument(
+        "--dt",
+        type=_dt_arg,
+        default=d["dt"],
+        help="time step: 'auto' (stability limits), 'paper' (1e-6 s) or seconds "
+        "(default: %(default)s)",
+    )
+    p.add_argument(
+        "--precision",
+        choices=("float32", "float64"),
+        default=d["precision"],
+        help="floating-point precision (default: %(default)s)",
+    )
+    p.add_argument(
+        "--shifting",
+        action=argparse.BooleanOptionalAction,
+        default=d["shifting"],
+        help="particle shifting (default: on)"
+        if d["shifting"]
+        else "particle shifting (default: off)",
+    )
+    p.add_argument("--out", default=out_default, help="output HDF5 file (default: %(default)s)")
+    p.add_argument("--png", default=None, help="output PNG (default: --out with suffix .png)")
+    p.add_argument("--no-png", action="store_true", help="do not write the PNG")
+    p.add_argument(
+        "--stress",
+        choices=("txx", "txy", "tyy", "p"),
+        default="txx",
+        help="field colouring the PNG's particle snapshots (default: %(default)s)",
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        dest="settings",
+        help="override a scene, solver or run item (repeatable); keys listed below",
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--config",
+        default=None,
+        metavar="FILE",
+        help="read the run from a TOML file with the names of these flags (and a [set] table), or "
+        "from the configuration stored in a run's HDF5 file; flags given here override it",
+    )
+
+
+def _float_list(text: str) -> list[float]:
+    try:
+        vals = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated numbers, got {text!r}"
+        ) from None
+    if not vals:
+        raise argparse.ArgumentTypeError(f"expected at least one number, got {text!r}")
+    return vals
+
+
 def build_parser() -> argparse.ArgumentParser:
     d = _options_defaults()
     parser = _Parser(
@@ -76,82 +169,23 @@ def build_parser() -> argparse.ArgumentParser:
         epilog=_set_help(),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    r.add_argument(
-        "--re",
-        type=float,
-        default=d["re"],
-        help="Reynolds number rho0 V d0/eta0, > 0 (default: %(default)s)",
+    _add_run_flags(r, d, lists=False, out_default="vesph_run.h5")
+    sw = subs.add_parser(
+        "sweep",
+        help="run a vmapped batch of drop impacts over lists of Re, Wi, beta",
+        description=(
+            "Run the Cartesian product of the comma-separated --re, --wi, --beta lists as one\n"
+            "compiled, vmapped program and write one HDF5 file (series of shape [member, time],\n"
+            "/members/re, wi, beta, h_max, spread_max) plus a PNG."
+        ),
+        epilog=_set_help(),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    r.add_argument(
-        "--wi",
-        type=float,
-        default=d["wi"],
-        help="Weissenberg number lambda V/d0, >= 0 (default: %(default)s)",
+    _add_run_flags(sw, d, lists=True, out_default="vesph_sweep.h5")
+    sw.add_argument(
+        "--particles", action="store_true", help="also store every member's particle fields"
     )
-    r.add_argument(
-        "--beta",
-        type=float,
-        default=d["beta"],
-        help="viscosity ratio eta_s/eta0, in [0, 1] (default: %(default)s)",
-    )
-    r.add_argument(
-        "--dx",
-        type=float,
-        default=d["dx"],
-        help="particle spacing [m], < d0/5 (default: %(default)s)",
-    )
-    r.add_argument(
-        "--t-end",
-        type=float,
-        default=d["t_end"],
-        help="end time in units of d0/V, > 0 (default: %(default)s)",
-    )
-    r.add_argument(
-        "--dt",
-        type=_dt_arg,
-        default=d["dt"],
-        help="time step: 'auto' (stability limits), 'paper' (1e-6 s) or seconds "
-        "(default: %(default)s)",
-    )
-    r.add_argument(
-        "--precision",
-        choices=("float32", "float64"),
-        default=d["precision"],
-        help="floating-point precision (default: %(default)s)",
-    )
-    r.add_argument(
-        "--shifting",
-        action=argparse.BooleanOptionalAction,
-        default=d["shifting"],
-        help="particle shifting (default: on)"
-        if d["shifting"]
-        else "particle shifting (default: off)",
-    )
-    r.add_argument("--out", default="vesph_run.h5", help="output HDF5 file (default: %(default)s)")
-    r.add_argument("--png", default=None, help="output PNG (default: --out with suffix .png)")
-    r.add_argument("--no-png", action="store_true", help="do not write the PNG")
-    r.add_argument(
-        "--stress",
-        choices=("txx", "txy", "tyy", "p"),
-        default="txx",
-        help="field colouring the PNG's particle snapshots (default: %(default)s)",
-    )
-    r.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        dest="settings",
-        help="override a scene, solver or run item (repeatable); keys listed below",
-    )
-    r.add_argument("--quiet", action="store_true", help="no progress bar")
-    r.add_argument(
-        "--config",
-        default=None,
-        metavar="FILE",
-        help="read the run from a TOML file with the names of these flags (and a [set] table), or "
-        "from the configuration stored in a run's HDF5 file; flags given here override it",
-    )
+    parser.sweep_parser = sw
     parser.run_parser = r
     return parser
 
@@ -395,7 +429,7 @@ def format_summary(res, out: str, png: str | None) -> str:
 # ------------------------------------------------------------------------------------------------
 
 
-def _apply_config(parser, argv: list[str], path: str):
+def _apply_config(parser, argv: list[str], path: str, sub=None):
     """Re-parse `argv` with the run file's values as defaults; its [set] items come first."""
     from .runfile import RunFileError, load
 
@@ -403,7 +437,8 @@ def _apply_config(parser, argv: list[str], path: str):
         flags, settings = load(path)
     except RunFileError as e:
         raise UsageError(f"--config: {e}") from None
-    parser.run_parser.set_defaults(**{k.replace("-", "_"): v for k, v in flags.items()})
+    sub = parser.run_parser if sub is None else sub
+    sub.set_defaults(**{k.replace("-", "_"): v for k, v in flags.items()})
     args = parser.parse_args(argv)
     args.settings = [f"{k}={v}" for k, v in settings.items()] + list(args.settings)
     return args
@@ -448,6 +483,75 @@ def cmd_run(args, argv: list[str]) -> int:
     return EXIT_OK
 
 
+def sweep_from_args(args):
+    """Check the `sweep` arguments: (base RunOptions, member points, out, png)."""
+    lists = {}
+    for flag in ("re", "wi", "beta"):
+        v = getattr(args, flag)
+        v = list(v) if isinstance(v, (list, tuple)) else [v]
+        for x in v:
+            if not math.isfinite(x):
+                raise UsageError(f"--{flag} must hold finite numbers, got {x!r}")
+        lists[flag] = v
+    base = argparse.Namespace(**vars(args))
+    base.re, base.wi, base.beta = lists["re"][0], lists["wi"][0], lists["beta"][0]
+    opts, out, png = options_from_args(base)
+    from .sweep import product, validate_members
+
+    points = product(lists["re"], lists["wi"], lists["beta"])
+    try:
+        validate_members(points)
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    return opts, points, out, png
+
+
+def cmd_sweep(args, argv: list[str]) -> int:
+    opts, points, out, png = sweep_from_args(args)  # before any jax import
+
+    from .integrator import SimulationError
+    from .sweep import run_sweep
+
+    progress = None
+    if not args.quiet:
+        progress = ProgressBar(opts.drop().time_scale)
+        progress.start(f"vesph: compiling and running a batch of {len(points)} members ...")
+    try:
+        res = run_sweep(opts, points=points, progress=progress)
+    except SimulationError as e:
+        print(f"vesph: error: {e}", file=sys.stderr)
+        return EXIT_FAILED
+    from .io import write_sweep
+
+    try:
+        write_sweep(out, res, ["vesph", *argv], particles=args.particles)
+    except OSError as e:
+        print(f"vesph: error: could not write {out!r}: {e}", file=sys.stderr)
+        return EXIT_FAILED
+    if png:
+        from .plotting import plot_sweep
+
+        plot_sweep(out, png)
+    m = res.members
+    lines = [
+        f"vesph sweep: {len(points)} members, dx = {opts.dx:g} m, T_end = {opts.t_end:g}, "
+        f"{opts.precision}, dt = {res.dt:.4g} s (smallest member's), {res.n_steps} steps",
+        f"  {'Re':>8} {'Wi':>8} {'beta':>8} {'d_max':>8} {'d_min':>8} {'h_max':>8} bounce",
+    ]
+    for k in range(len(points)):
+        lines.append(
+            f"  {m['re'][k]:8g} {m['wi'][k]:8g} {m['beta'][k]:8g} {m['spread_max'][k]:8.4f} "
+            f"{m['d_min'][k]:8.4f} {m['h_max'][k]:8.4f} {'yes' if m['bounce'][k] else 'no'}"
+        )
+    tm = res.timing
+    lines.append(
+        f"  wall time compile {tm.get('compile', 0):.1f} s, run {tm.get('run', 0):.1f} s; "
+        f"output {out}" + (f", plot {png}" if png else "")
+    )
+    print("\n".join(lines))
+    return EXIT_OK
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the `vesph` console script; returns the exit status."""
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -461,6 +565,10 @@ def main(argv: list[str] | None = None) -> int:
             if args.config is not None:
                 args = _apply_config(parser, argv, args.config)
             return cmd_run(args, argv)
+        if args.command == "sweep":
+            if args.config is not None:
+                args = _apply_config(parser, argv, args.config, parser.sweep_parser)
+            return cmd_sweep(args, argv)
         raise UsageError(f"unknown command {args.command!r}")  # pragma: no cover
     except UsageError as e:
         print(f"vesph: error: {e}", file=sys.stderr)

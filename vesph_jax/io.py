@@ -334,3 +334,78 @@ def read_run(path, particles: bool = True) -> dict:
         if particles:
             out["particles"] = {k: f["particles"][k][()] for k in f["particles"]}
     return out
+
+
+def write_sweep(path, result, command_line: list[str] | None = None, *, particles: bool = False):
+    """Write a `sweep.SweepResult` to one HDF5 file (atomically); returns the path.
+
+    Layout (B members, n_save save times):
+
+    * ``/series/T`` [n_save]; ``/series/spread`` and ``/series/height`` [B, n_save];
+    * ``/members/<name>`` [B]: re, wi, beta, h_max, spread_max (= d_max), d_min, bounce,
+      min_pair_over_dx, max_mach, dt_bound (each member's own stable Δt bound; the batch ran with
+      the smallest, the root attribute ``dt``);
+    * ``/monitor/<name>`` [B, n_save − 1];
+    * with `particles`: ``/particles/<field>`` [B, n_save, n_fluid];
+    * root attributes: ``config_toml`` (the resolved base configuration; the members' re, wi, beta
+      are in /members), dt, n_steps, timing, warnings (per member), versions, command line.
+    """
+    import h5py
+
+    from . import diagnostics, runfile
+
+    path = os.fspath(path)
+    if command_line is None:
+        command_line = list(sys.argv)
+    directory = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(path)}.", suffix=".tmp", dir=directory)
+    os.close(fd)
+    try:
+        with h5py.File(tmp, "w") as f:
+            f.attrs["config_toml"] = runfile.to_text(
+                *runfile.resolved(result.options),
+                header="resolved base configuration of this sweep (members in /members)",
+            )
+            gs = f.create_group("series")
+            gs.attrs["description"] = "row b is member b of /members; columns are the save times T"
+            _dataset(gs, "T", np.asarray(result.T, np.float64))
+            _dataset(gs, "spread", np.asarray(result.spread, np.float64))
+            _dataset(gs, "height", np.asarray(result.height, np.float64))
+            gm = f.create_group("members")
+            for k, v in result.members.items():
+                gm.create_dataset(k, data=np.asarray(v))
+            gmon = f.create_group("monitor")
+            for k, v in result.monitor.items():
+                _dataset(gmon, k, np.asarray(v))
+            if particles:
+                gp = f.create_group("particles")
+                for k, v in result.fields.items():
+                    _dataset(gp, k, np.asarray(v), compression="gzip", compression_opts=4)
+            a = _Attrs(f.create_group("conventions"))
+            for k, v in diagnostics.CONVENTIONS.items():
+                a[k] = v
+            a.finish()
+            a = _Attrs(f)
+            a["format"] = "vesph_jax drop-impact sweep"
+            a["format_version"] = FORMAT_VERSION
+            a["created"] = datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
+            a["command_line"] = " ".join(command_line)
+            a["n_members"] = int(len(result.members["re"]))
+            a["dt"] = float(result.dt)
+            a["n_steps"] = int(result.n_steps)
+            a["timing"] = dict(result.timing)
+            a["warnings"] = [list(w) for w in result.warnings]
+            a["versions"] = versions()
+            a["scene_fields"] = dataclasses.asdict(result.scene)
+            a.finish()
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+    return path

@@ -197,3 +197,52 @@ def plot_run(h5_path, png_path, stress: str = "txx", times=None, dpi: int = 130)
     fig.savefig(png_path, dpi=dpi)
     plt.close(fig)
     return str(png_path)
+
+
+def plot_sweep(h5_path, png_path) -> str:
+    """PNG of a sweep file: h(T) and d(T) of every member, and h_max against the varied
+    parameter(s) (Wi on the x axis when it varies, else β, else Re)."""
+    import h5py
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    with h5py.File(h5_path, "r") as f:
+        T = f["series/T"][()]
+        d = f["series/spread"][()]
+        h = f["series/height"][()]
+        mem = {k: f["members"][k][()] for k in f["members"]}
+    fig, axs = plt.subplots(1, 3, figsize=(15, 4.2))
+    labels = [
+        f"Re={r:g} Wi={w:g} β={b:g}"
+        for r, w, b in zip(mem["re"], mem["wi"], mem["beta"], strict=True)
+    ]
+    for k, lab in enumerate(labels):
+        axs[0].plot(T, d[k], lw=1, label=lab if len(labels) <= 12 else None)
+        axs[1].plot(T, h[k], lw=1)
+    axs[0].set(xlabel="T = tV/d0", ylabel="d/d0", title="spreading width")
+    axs[1].set(xlabel="T = tV/d0", ylabel="h/d0", title="bounce height")
+    if len(labels) <= 12:
+        axs[0].legend(fontsize=7)
+    varied = [k for k in ("wi", "beta", "re") if np.unique(mem[k]).size > 1]
+    xkey = varied[0] if varied else "wi"
+    groups = [k for k in ("re", "wi", "beta") if k != xkey]
+    keys = sorted({tuple(mem[g][i] for g in groups) for i in range(len(labels))})
+    for key in keys:
+        sel = np.all([mem[g] == v for g, v in zip(groups, key, strict=True)], axis=0)
+        order = np.argsort(mem[xkey][sel])
+        axs[2].plot(
+            mem[xkey][sel][order],
+            mem["h_max"][sel][order],
+            "o-",
+            label=", ".join(f"{g}={v:g}" for g, v in zip(groups, key, strict=True)),
+        )
+    if xkey in ("wi", "re") and np.all(mem[xkey] > 0):
+        axs[2].set_xscale("log")
+    axs[2].set(xlabel=xkey, ylabel="h_max/d0", title="maximum bounce height")
+    axs[2].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(png_path, dpi=110)
+    plt.close(fig)
+    return str(png_path)
