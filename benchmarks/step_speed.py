@@ -107,6 +107,7 @@ def drop_case(dx, dtype, steps, warm_steps, repeats, parts=True, solver=None):
         "step_ms": 1e3 * t_full / steps,
         "fluid_particle_steps_per_s": cfg.n_fluid * steps / t_full,
     }
+    result["_state"] = (st, scene, cfg, prm, dt)
     if not parts:
         result["parts_ms"] = {}
         return result
@@ -175,6 +176,49 @@ def drop_case(dx, dtype, steps, warm_steps, repeats, parts=True, solver=None):
     timed("evaluate (all passes)", lambda s, i: it.evaluate(s, i, prm, cfg, dt), st, idx)
     result["parts_ms"] = {k: 1e3 * v for k, v in parts.items()}
     return result
+
+
+def batch_case(drop_result, sizes, steps, repeats):
+    """Vmapped batches (`vesph_jax.batch`) of the spreading state, members with Wi spread over
+    [0.5, 2]: per-member fluid-particle-steps/s against the single run of `drop_case`."""
+    from vesph_jax import batch
+
+    st, scene, cfg, prm, dt = drop_result["_state"]
+    out = []
+    for b in sizes:
+        wis = np.geomspace(0.5, 2.0, b) if b > 1 else [scene.wi]
+        prms = batch.stack([scene.params(st.x.dtype, wi=float(w)) for w in wis])
+        sts = batch.stack([st] * b)
+        bs = batch.BatchSimulator(cfg, st.n, b)
+        nbs, _ = bs.allocate(sts)
+
+        def run(s, nb, n, prms):
+            def body(_, c):
+                s, nb, k = c
+                s, nb, _, rebuilt = batch.batch_step(s, nb, prms, cfg, dt)
+                return s, nb, k + rebuilt.astype(jnp.int32)
+
+            return jax.lax.fori_loop(0, n, body, (s, nb, jnp.zeros((), jnp.int32)))
+
+        comp, t_compile = _compile(run, sts, nbs, steps, prms)
+        t, res = _median_time(comp, (sts, nbs, steps, prms), repeats)
+        tput = b * cfg.n_fluid * steps / t
+        out.append(
+            {
+                "case": "vmapped batch (batch-level rebuild decision)",
+                "batch": b,
+                "dtype": jnp.dtype(st.x.dtype).name,
+                "dx": drop_result["dx"],
+                "steps": steps,
+                "rebuilds": int(res[2]),
+                "overflow": bool(np.any(np.asarray(res[1].did_buffer_overflow))),
+                "compile_s": t_compile,
+                "step_ms": 1e3 * t / steps,
+                "per_member_fluid_particle_steps_per_s": tput,
+                "ratio_to_single": tput / drop_result["fluid_particle_steps_per_s"],
+            }
+        )
+    return out
 
 
 def bare_case(n_target, dx, dtype, steps, repeats):
@@ -279,6 +323,7 @@ def main(argv=None):
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--tag", default="")
+    ap.add_argument("--batch", type=int, nargs="*", default=[1, 2, 4, 8])
     ap.add_argument("--no-write", action="store_true")
     args = ap.parse_args(argv)
     if args.quick:
@@ -304,6 +349,17 @@ def main(argv=None):
             )
             for k, v in d["parts_ms"].items():
                 print(f"    {k:42s} {v:7.3f} ms", flush=True)
+            if args.batch:
+                for bres in batch_case(d, args.batch, args.steps, args.repeats):
+                    results.append(bres)
+                    print(
+                        f"    batch {bres['batch']}: {bres['step_ms']:.2f} ms/step, "
+                        f"{bres['per_member_fluid_particle_steps_per_s'] / 1e3:.0f} k per member "
+                        f"({bres['ratio_to_single']:.2f}x the single run, {bres['rebuilds']} "
+                        f"rebuilds, compile {bres['compile_s']:.1f} s)",
+                        flush=True,
+                    )
+            d.pop("_state")
     meta = {
         "command": " ".join([Path(sys.argv[0]).name] + (argv or sys.argv[1:])),
         "device": str(jax.devices()[0]),

@@ -11,7 +11,7 @@ import dataclasses
 SHIFT_VELOCITY = ("absolute", "relative")
 WALL_STRESS = ("shepard", "zero")
 WALL_CONTINUITY = ("ghost", "wall")
-WALL_NORMAL_GHOST = ("mirror", "free")
+WALL_NORMAL_GHOST = ("mirror", "free", "unilateral")
 #: Allowed values of the string-valued choices (checked here and, before any compute, by the CLI).
 CHOICE_VALUES = {
     "shift_velocity": SHIFT_VELOCITY,
@@ -69,7 +69,8 @@ class SolverConfig:
             lets a drop leave the wall) [choice].
         wall_normal_ghost: normal component of the ghost velocity of a (horizontal) wall:
             "mirror" (v_g = −ṽ, Adami et al. 2012) or "free" (v_g,n = +ṽ_n: no viscous coupling
-            normal to the wall) [choice].
+            normal to the wall) or "unilateral" (mirrored while the fluid approaches the wall,
+            free while it leaves) [choice].
         wall_slip: free-slip wall (tangential ghost velocity not reflected); the spec's wall is
             no-slip, this is a sensitivity option [choice].
         n_wall: number of wall particles (they follow the fluid particles).

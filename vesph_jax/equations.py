@@ -160,7 +160,10 @@ def wall_velocity(wp: Pairs, vx, vy, cfg: SolverConfig) -> WallVelocity:
     """
     n = vx.shape[0]
     # wall pairs: i fluid, j wall: sums go to j
-    s = _scatter(n, wp.sj, None, [wp.w, vx[wp.i] * wp.w, vy[wp.i] * wp.w], None)
+    cols = [wp.w, vx[wp.i] * wp.w, vy[wp.i] * wp.w]
+    if cfg.wall_normal_ghost == "unilateral":
+        cols.append(-wp.dy * wp.w)  # (y_w − y_f) W_wf: which side of the wall the fluid is on
+    s = _scatter(n, wp.sj, None, cols, None)
     wsum = s[:, 0]
     near = _near(wsum, cfg, vx.dtype, n)
     den = jnp.where(near, wsum, 1.0)
@@ -176,6 +179,13 @@ def wall_velocity(wp: Pairs, vx, vy, cfg: SolverConfig) -> WallVelocity:
         # normal component is not reflected, so the viscous term does not hold a separating
         # fluid on the wall [choice]
         gy = -gy
+    elif cfg.wall_normal_ghost == "unilateral":
+        # reflected while the fluid approaches the wall (no penetration, viscous resistance to
+        # the impact), not reflected while it leaves (no viscous hold on a separating fluid)
+        # [choice]; the wall's side is where y_wall − ȳ_fluid points
+        yw = jnp.where(near, s[:, 3] / den, 0.0)  # Σ_f (y_w − y_f) W_wf / Σ_f W_wf
+        approaching = (-gy) * yw > 0  # ṽ_n towards the wall
+        gy = jnp.where(approaching, gy, -gy)
     return WallVelocity(
         wsum=wsum, near=near, vx=jnp.where(is_fluid, vx, gx), vy=jnp.where(is_fluid, vy, gy)
     )
