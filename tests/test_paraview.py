@@ -49,3 +49,20 @@ def test_vtk_reads_every_time_step_and_field(tiny_run_file):
         np.testing.assert_array_equal(vtk_to_numpy(pd.GetArray("id")), np.arange(n))
         moved = max(moved, float(np.abs(pts[:, 1] - data["y"][0]).max()))
     assert moved > 0  # the time steps are distinct states, not one row repeated
+
+
+def test_cli_plot_and_animate(tiny_run_file, tmp_path):
+    from PIL import Image
+
+    from vesph_jax.cli import main
+
+    png, gif = tmp_path / "p.png", tmp_path / "a.gif"
+    assert main(["plot", str(tiny_run_file), "--out", str(png), "--stress", "p"]) == 0
+    assert main(["animate", str(tiny_run_file), "--out", str(gif), "--field", "speed"]) == 0
+    with h5py.File(tiny_run_file) as f:
+        n_frames = f["particles/T"].shape[0]
+    with Image.open(gif) as im:
+        assert im.n_frames == n_frames
+    with Image.open(png) as im:
+        assert im.size[0] > 500
+    assert main(["animate", str(tmp_path / "missing.h5")]) == 2

@@ -186,6 +186,23 @@ def build_parser() -> argparse.ArgumentParser:
         "--particles", action="store_true", help="also store every member's particle fields"
     )
     parser.sweep_parser = sw
+    pl = subs.add_parser("plot", help="PNG of a run file: d(T), h(T) and coloured snapshots")
+    pl.add_argument("run", help="HDF5 file of `vesph run`")
+    pl.add_argument("--out", default=None, help="PNG path (default: RUN with suffix .png)")
+    pl.add_argument("--stress", choices=("txx", "txy", "tyy", "p"), default="txx")
+    pl.add_argument(
+        "--times", default=None, help="comma-separated snapshot times T (default: 4 spread out)"
+    )
+    an = subs.add_parser("animate", help="animation of a run file (MP4 with ffmpeg, else GIF)")
+    an.add_argument("run", help="HDF5 file of `vesph run`")
+    an.add_argument("--out", default=None, help="output .gif or .mp4 (default: RUN.gif)")
+    an.add_argument(
+        "--field",
+        default="txx",
+        choices=("txx", "txy", "tyy", "p", "speed", "surface", "rho", "vx", "vy"),
+        help="colour of the particles (default: %(default)s)",
+    )
+    an.add_argument("--fps", type=int, default=12)
     parser.run_parser = r
     return parser
 
@@ -552,6 +569,49 @@ def cmd_sweep(args, argv: list[str]) -> int:
     return EXIT_OK
 
 
+def cmd_picture(args) -> int:
+    """`vesph plot RUN.h5` and `vesph animate RUN.h5`."""
+    if not os.path.isfile(args.run):
+        raise UsageError(f"{args.run!r} is not a file")
+    stem = os.path.splitext(args.run)[0]
+    try:
+        import h5py
+
+        with h5py.File(args.run, "r") as f:
+            if "particles" not in f:
+                raise UsageError(f"{args.run!r} is not a vesph run file (no /particles)")
+    except OSError as e:
+        raise UsageError(f"{args.run!r} is not an HDF5 file: {e}") from None
+    if args.command == "plot":
+        from .plotting import plot_run
+
+        out = _check_output(args.out or stem + ".png", "--out")
+        times = None
+        if args.times:
+            try:
+                times = [float(t) for t in args.times.split(",")]
+            except ValueError:
+                raise UsageError(
+                    f"--times expects comma-separated numbers, got {args.times!r}"
+                ) from None
+        plot_run(args.run, out, stress=args.stress, times=times)
+    else:
+        import shutil
+
+        from .plotting import animate_run
+
+        default = stem + (".mp4" if shutil.which("ffmpeg") else ".gif")
+        out = _check_output(args.out or default, "--out")
+        if args.fps <= 0:
+            raise UsageError(f"--fps must be > 0, got {args.fps}")
+        try:
+            animate_run(args.run, out, field=args.field, fps=args.fps)
+        except RuntimeError as e:
+            raise UsageError(str(e)) from None
+    print(f"vesph: wrote {out}")
+    return EXIT_OK
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the `vesph` console script; returns the exit status."""
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -565,6 +625,8 @@ def main(argv: list[str] | None = None) -> int:
             if args.config is not None:
                 args = _apply_config(parser, argv, args.config)
             return cmd_run(args, argv)
+        if args.command in ("plot", "animate"):
+            return cmd_picture(args)
         if args.command == "sweep":
             if args.config is not None:
                 args = _apply_config(parser, argv, args.config, parser.sweep_parser)

@@ -246,3 +246,67 @@ def plot_sweep(h5_path, png_path) -> str:
     fig.savefig(png_path, dpi=110)
     plt.close(fig)
     return str(png_path)
+
+
+#: Fields an animation or snapshot can be coloured by.
+COLOUR_FIELDS = ("txx", "txy", "tyy", "p", "speed", "surface", "rho", "vx", "vy")
+
+
+def _colour_values(f, name: str, k=slice(None)):
+    if name == "speed":
+        return np.hypot(f["particles/vx"][k], f["particles/vy"][k])
+    return f["particles"][name][k]
+
+
+def animate_run(h5_path, out_path, field: str = "txx", fps: int = 12, dpi: int = 90) -> str:
+    """Animation of a run file's particles coloured by `field` (one of `COLOUR_FIELDS`).
+
+    Writes MP4 when `out_path` ends in .mp4 (needs ffmpeg on the PATH) and GIF otherwise (Pillow,
+    which matplotlib depends on). The colour scale is common to all frames (1st–99th percentile).
+    """
+    import shutil
+
+    import h5py
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib import animation
+
+    if field not in COLOUR_FIELDS:
+        raise ValueError(f"field must be one of {COLOUR_FIELDS}, got {field!r}")
+    out_path = str(out_path)
+    mp4 = out_path.lower().endswith(".mp4")
+    if mp4 and shutil.which("ffmpeg") is None:
+        raise RuntimeError("MP4 needs ffmpeg on the PATH; write a .gif instead")
+    with h5py.File(h5_path, "r") as f:
+        T = f["particles/T"][()]
+        x = f["particles/x"][()]
+        y = f["particles/y"][()]
+        val = _colour_values(f, field)
+        d0 = float(f.attrs["d0"]) if "d0" in f.attrs else 1.0
+    x, y = x / d0, y / d0
+    finite = np.isfinite(val)
+    lo, hi = np.percentile(val[finite], [1, 99]) if finite.any() else (0.0, 1.0)
+    if hi <= lo:
+        hi = lo + 1.0
+    half = np.nanmax(np.abs(x)) * 1.05
+    fig, ax = plt.subplots(figsize=(8, 8 * (np.nanmax(y) * 1.05 + 0.1) / (2 * half) + 0.8))
+    sc = ax.scatter(x[0], y[0], c=val[0], s=4, cmap="viridis", vmin=lo, vmax=hi)
+    ax.axhline(0.0, color="0.3", lw=2)
+    ax.set(xlim=(-half, half), ylim=(-0.1, np.nanmax(y) * 1.05), xlabel="x/d0", ylabel="y/d0")
+    ax.set_aspect("equal")
+    fig.colorbar(sc, ax=ax, shrink=0.7, label=STRESS_LABELS.get(field, field))
+    title = ax.set_title(f"T = {T[0]:.2f}")
+
+    def frame(k):
+        sc.set_offsets(np.stack([x[k], y[k]], axis=1))
+        sc.set_array(val[k])
+        title.set_text(f"T = {T[k]:.2f}")
+        return sc, title
+
+    anim = animation.FuncAnimation(fig, frame, frames=len(T), blit=False)
+    writer = animation.FFMpegWriter(fps=fps) if mp4 else animation.PillowWriter(fps=fps)
+    anim.save(out_path, writer=writer, dpi=dpi)
+    plt.close(fig)
+    return out_path
