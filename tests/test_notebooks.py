@@ -1,0 +1,51 @@
+"""The notebooks in `notebooks/`, executed cell by cell at a coarse resolution (marker `slow`;
+`.ci/run` runs it). Cells run in one namespace, in order, as a kernel would run them; a failing
+cell fails the test with the cell's number."""
+
+from __future__ import annotations
+
+import json
+import os
+import pathlib
+
+import pytest
+
+NOTEBOOKS = sorted((pathlib.Path(__file__).resolve().parents[1] / "notebooks").glob("*.ipynb"))
+COARSE = {
+    "VESPH_NB_DX": "1e-3",
+    "VESPH_NB_T_END": "1.6",
+    "VESPH_NB_NRES": "20",
+    "MPLBACKEND": "Agg",
+}
+
+
+def test_notebooks_exist():
+    names = {p.name for p in NOTEBOOKS}
+    assert {"drop_impact_tour.ipynb", "validation.ipynb"} <= names
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
+def test_notebook_executes(path, tmp_path, monkeypatch):
+    import matplotlib.pyplot as plt
+
+    for k, v in {**COARSE, "VESPH_NB_OUT": str(tmp_path)}.items():
+        monkeypatch.setenv(k, v)
+    monkeypatch.chdir(tmp_path)
+    nb = json.loads(path.read_text())
+    assert nb["nbformat"] == 4
+    ns: dict = {"__name__": "__main__"}
+    for k, cell in enumerate(nb["cells"]):
+        if cell["cell_type"] != "code":
+            continue
+        src = "".join(cell["source"])
+        try:
+            exec(compile(src, f"{path.name}[cell {k}]", "exec"), ns)
+        except Exception as e:  # pragma: no cover - the failure message is the point
+            raise AssertionError(f"{path.name}: cell {k} failed: {e!r}") from e
+    plt.close("all")
+    if path.stem == "validation":
+        assert ns["err"] < 0.04  # L/dx = 20: within 4 % of u_bar of the series (measured 3.4 %)
+        assert abs(float(ns["txy"][0]) - ns["exact"]) < 1e-6 * abs(ns["exact"])
+    if path.stem == "drop_impact_tour":
+        assert os.path.exists(tmp_path / "tour_run.xdmf")
