@@ -178,10 +178,11 @@ def drop_case(dx, dtype, steps, warm_steps, repeats, parts=True, solver=None):
     return result
 
 
-def batch_case(drop_result, sizes, steps, repeats):
+def batch_case(drop_result, sizes, steps, repeats, mode="vmap"):
     """Vmapped batches (`vesph_jax.batch`) of the spreading state, members with Wi spread over
     [0.5, 2]: per-member fluid-particle-steps/s against the single run of `drop_case`."""
     from vesph_jax import batch
+    from vesph_jax import integrator as it
 
     st, scene, cfg, prm, dt = drop_result["_state"]
     out = []
@@ -193,19 +194,19 @@ def batch_case(drop_result, sizes, steps, repeats):
         nbs, _ = bs.allocate(sts)
 
         def run(s, nb, n, prms):
-            def body(_, c):
-                s, nb, k = c
-                s, nb, _, rebuilt = batch.batch_step(s, nb, prms, cfg, dt)
-                return s, nb, k + rebuilt.astype(jnp.int32)
-
-            return jax.lax.fori_loop(0, n, body, (s, nb, jnp.zeros((), jnp.int32)))
+            mons = batch.stack([it.initial_monitor(s.x.dtype)] * s.x.shape[0])
+            s, nb, mons, _ = batch.batch_interval(
+                s, nb, mons, prms, cfg, dt, jnp.asarray(10.0, s.x.dtype), n, mode
+            )
+            return s, nb, jnp.sum(mons.n_rebuild) if mode == "map" else jnp.max(mons.n_rebuild)
 
         comp, t_compile = _compile(run, sts, nbs, steps, prms)
         t, res = _median_time(comp, (sts, nbs, steps, prms), repeats)
         tput = b * cfg.n_fluid * steps / t
         out.append(
             {
-                "case": "vmapped batch (batch-level rebuild decision)",
+                "case": "batch of members in one program",
+                "mode": mode,
                 "batch": b,
                 "dtype": jnp.dtype(st.x.dtype).name,
                 "dx": drop_result["dx"],
@@ -324,6 +325,7 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--tag", default="")
     ap.add_argument("--batch", type=int, nargs="*", default=[1, 2, 4, 8])
+    ap.add_argument("--batch-modes", nargs="+", default=["vmap", "map"], choices=["vmap", "map"])
     ap.add_argument("--no-write", action="store_true")
     args = ap.parse_args(argv)
     if args.quick:
@@ -349,11 +351,11 @@ def main(argv=None):
             )
             for k, v in d["parts_ms"].items():
                 print(f"    {k:42s} {v:7.3f} ms", flush=True)
-            if args.batch:
-                for bres in batch_case(d, args.batch, args.steps, args.repeats):
+            for mode in args.batch_modes if args.batch else []:
+                for bres in batch_case(d, args.batch, args.steps, args.repeats, mode):
                     results.append(bres)
                     print(
-                        f"    batch {bres['batch']}: {bres['step_ms']:.2f} ms/step, "
+                        f"    batch {bres['batch']} ({mode}): {bres['step_ms']:.2f} ms/step, "
                         f"{bres['per_member_fluid_particle_steps_per_s'] / 1e3:.0f} k per member "
                         f"({bres['ratio_to_single']:.2f}x the single run, {bres['rebuilds']} "
                         f"rebuilds, compile {bres['compile_s']:.1f} s)",

@@ -82,3 +82,15 @@ def test_cli_sweep_file_layout(tmp_path):
         assert np.all(np.isfinite(f["series/spread"][()]))
         assert "config_toml" in f.attrs
     assert out.with_suffix(".png").stat().st_size > 10_000
+
+
+def test_map_mode_equals_vmap_mode(sweep):
+    """`mode="map"` (members one after the other in one program) gives the same members."""
+    mapped = run_sweep(RunOptions(**BASE), points=POINTS, mode="map")
+    assert mapped.dt == sweep.dt
+    for name in ("x", "vy", "txx"):
+        scale = np.abs(sweep.fields[name]).max() + 1e-30
+        np.testing.assert_allclose(
+            mapped.fields[name], sweep.fields[name], rtol=0, atol=1e-8 * scale
+        )
+    np.testing.assert_allclose(mapped.members["h_max"], sweep.members["h_max"], atol=1e-9)

@@ -71,8 +71,24 @@ def batch_step(sts: ParticleState, nbrs, prms: FluidParams, cfg: SolverConfig, d
     return s, nbrs, rates, rebuilt
 
 
-def batch_interval(sts, nbrs, mons, prms, cfg: SolverConfig, dt, v_bound, n_steps):
-    """`n_steps` batch steps (traced trip count); returns the carry and the members' snapshots."""
+def batch_interval(
+    sts, nbrs, mons, prms, cfg: SolverConfig, dt, v_bound, n_steps, mode: str = "vmap"
+):
+    """`n_steps` batch steps (traced trip count); returns the carry and the members' snapshots.
+
+    `mode="vmap"` advances all members together (`batch_step`); `mode="map"` runs the members one
+    after the other inside the same program (`lax.map` of the single-run interval, each member
+    with its own exact rebuild decision), which on a CPU keeps the single run's efficiency.
+    """
+    if mode == "map":
+
+        def member(args):
+            s, nb, m, p = args
+            return it.save_interval(s, nb, m, p, cfg, dt, v_bound, n_steps, static_steps=False)
+
+        return jax.lax.map(member, (sts, nbrs, mons, prms))
+    if mode != "vmap":
+        raise ValueError(f"mode must be 'vmap' or 'map', got {mode!r}")
     dtype = sts.x.dtype
     mons = jax.vmap(lambda m: it._fresh_monitor(dtype, m.err, m.err_step, m.warn))(mons)
 
@@ -109,8 +125,10 @@ class BatchResult:
 class BatchSimulator:
     """Compiled batch rollouts for one configuration, particle count and batch size."""
 
-    def __init__(self, cfg: SolverConfig, n: int, batch: int):
-        self.cfg, self.n, self.batch = cfg, n, batch
+    def __init__(self, cfg: SolverConfig, n: int, batch: int, mode: str = "vmap"):
+        if mode not in ("vmap", "map"):
+            raise ValueError(f"mode must be 'vmap' or 'map', got {mode!r}")
+        self.cfg, self.n, self.batch, self.mode = cfg, n, batch, mode
         self.fns = neighbour_fns(cfg, n)
         self._cache: dict = {}
 
@@ -147,7 +165,9 @@ class BatchSimulator:
             def run(sts, nb, mons, prms, dt, v_bound, n_steps):
                 def interval(carry, _):
                     s, b, m = carry
-                    s, b, m, snap = batch_interval(s, b, m, prms, cfg, dt, v_bound, n_steps)
+                    s, b, m, snap = batch_interval(
+                        s, b, m, prms, cfg, dt, v_bound, n_steps, self.mode
+                    )
                     return (s, b, m), (m, snap)
 
                 (sts, nb, mons), (ms, snaps) = jax.lax.scan(

@@ -76,9 +76,14 @@ def run_sweep(
     *,
     points: Sequence[tuple] | None = None,
     progress=None,
+    mode: str = "vmap",
 ) -> SweepResult:
     """Run the batch (Cartesian product of `re`, `wi`, `beta`, or explicit `points`) with the
-    other settings of `opts` (its own re, wi, beta fill lists that are not given)."""
+    other settings of `opts` (its own re, wi, beta fill lists that are not given).
+
+    `mode`: "vmap" (members advanced together: the form for accelerators) or "map" (members one
+    after the other inside the same compiled program: on a CPU as fast per member as single runs;
+    `benchmarks/results/step_speed_*.json` has both measured)."""
     from .batch import BatchSimulator, stack
     from .timestep import steps_per_interval
 
@@ -108,9 +113,9 @@ def run_sweep(
     n_saves = int(round(opts.t_end / opts.save_every))
     prms = stack([m.params(dtype) for m in members])
     sts0 = stack([st0] * len(members))
-    key = (cfg, st0.n, len(members))
+    key = (cfg, st0.n, len(members), mode)
     if key not in _SIMS:
-        _SIMS[key] = BatchSimulator(cfg, st0.n, len(members))
+        _SIMS[key] = BatchSimulator(cfg, st0.n, len(members), mode)
     sim = _SIMS[key]
     v_bound = max(i["v_bound"] for i in infos)
     t0 = time.perf_counter()
