@@ -18,7 +18,7 @@ POINTS = [(5.0, 1.0, 0.1), (5.0, 0.0, 1.0), (1.0, 2.0, 0.05)]
 
 @pytest.fixture(scope="module")
 def sweep():
-    return run_sweep(RunOptions(**BASE), points=POINTS)
+    return run_sweep(RunOptions(**BASE), points=POINTS, mode="vmap")
 
 
 def test_batch_equals_single_runs(sweep):

@@ -185,6 +185,13 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument(
         "--particles", action="store_true", help="also store every member's particle fields"
     )
+    sw.add_argument(
+        "--batch-mode",
+        choices=("auto", "vmap", "map"),
+        default="auto",
+        help="vmap: members advanced together; map: one after another in the same program "
+        "(faster per member on a CPU); auto: map on a CPU, vmap otherwise (default)",
+    )
     parser.sweep_parser = sw
     pl = subs.add_parser("plot", help="PNG of a run file: d(T), h(T) and coloured snapshots")
     pl.add_argument("run", help="HDF5 file of `vesph run`")
@@ -534,7 +541,7 @@ def cmd_sweep(args, argv: list[str]) -> int:
         progress = ProgressBar(opts.drop().time_scale)
         progress.start(f"vesph: compiling and running a batch of {len(points)} members ...")
     try:
-        res = run_sweep(opts, points=points, progress=progress)
+        res = run_sweep(opts, points=points, progress=progress, mode=args.batch_mode)
     except SimulationError as e:
         print(f"vesph: error: {e}", file=sys.stderr)
         return EXIT_FAILED

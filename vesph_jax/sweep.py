@@ -76,17 +76,22 @@ def run_sweep(
     *,
     points: Sequence[tuple] | None = None,
     progress=None,
-    mode: str = "vmap",
+    mode: str = "auto",
 ) -> SweepResult:
     """Run the batch (Cartesian product of `re`, `wi`, `beta`, or explicit `points`) with the
     other settings of `opts` (its own re, wi, beta fill lists that are not given).
 
-    `mode`: "vmap" (members advanced together: the form for accelerators) or "map" (members one
-    after the other inside the same compiled program: on a CPU as fast per member as single runs;
-    `benchmarks/results/step_speed_*.json` has both measured)."""
+    `mode`: "vmap" (members advanced together: the form for accelerators), "map" (members one
+    after the other inside the same compiled program: on a CPU as fast per member as single runs,
+    while vmap ran at 0.60x per member for a batch of 8; `benchmarks/results/step_speed_*.json`)
+    or "auto" (map on a CPU, vmap otherwise)."""
     from .batch import BatchSimulator, stack
     from .timestep import steps_per_interval
 
+    if mode == "auto":
+        import jax
+
+        mode = "map" if jax.default_backend() == "cpu" else "vmap"
     if points is None:
         points = product(
             [opts.re] if re is None else list(re),
