@@ -130,6 +130,14 @@ def _add_run_flags(p, d: dict, *, lists: bool, out_default: str) -> None:
         help="override a scene, solver or run item (repeatable); keys listed below",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    if not lists:
+        p.add_argument(
+            "--resume",
+            default=None,
+            metavar="RUN.h5",
+            help="go on from an interrupted run's file (its stored configuration; the other "
+            "run flags are ignored); writes to that file unless --out is given",
+        )
     p.add_argument(
         "--config",
         default=None,
@@ -469,6 +477,8 @@ def _apply_config(parser, argv: list[str], path: str, sub=None):
 
 
 def cmd_run(args, argv: list[str]) -> int:
+    if args.resume is not None:
+        return cmd_resume(args, argv)
     opts, out, png = options_from_args(args)  # raises UsageError before any jax import
 
     from .drop_run import run_drop
@@ -482,11 +492,46 @@ def cmd_run(args, argv: list[str]) -> int:
             f"beta = {opts.beta:g}, dx = {opts.dx:g} m, T_end = {opts.t_end:g}) ..."
         )
     try:
-        res = run_drop(opts, progress=progress)
+        # the output file holds the run in progress (flushed per chunk, resumable) until the
+        # finished run replaces it
+        res = run_drop(opts, progress=progress, checkpoint=out)
     except SimulationError as e:
         print(f"vesph: error: {e}", file=sys.stderr)
         return EXIT_FAILED
+    return _finish_run(res, args, argv, out, png)
 
+
+def cmd_resume(args, argv: list[str]) -> int:
+    """`vesph run --resume FILE`: go on from an interrupted run's file (its stored options)."""
+    path = args.resume
+    if not os.path.isfile(path):
+        raise UsageError(f"--resume {path!r}: no such file")
+    explicit_out = any(a == "--out" or a.startswith("--out=") for a in argv)
+    out = _check_output(args.out if explicit_out else path, "--out")
+    png = None
+    if not args.no_png:
+        png = _check_output(args.png or os.path.splitext(out)[0] + ".png", "--png")
+    from .drop_run import run_drop
+    from .integrator import SimulationError
+    from .io import read_restart
+
+    try:
+        stored = read_restart(path)["options"]
+    except (ValueError, OSError, KeyError) as e:
+        raise UsageError(f"--resume: {e}") from None
+    progress = None
+    if not args.quiet:
+        progress = ProgressBar(stored.drop().time_scale)
+        progress.start(f"vesph: resuming {path} ...")
+    try:
+        res = run_drop(stored, progress=progress, resume=path)
+    except SimulationError as e:
+        print(f"vesph: error: {e}", file=sys.stderr)
+        return EXIT_FAILED
+    return _finish_run(res, args, argv, out, png)
+
+
+def _finish_run(res, args, argv, out, png) -> int:
     from .io import write_run
 
     try:

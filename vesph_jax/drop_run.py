@@ -241,32 +241,94 @@ def simulator_for(cfg, n):
     return _SIMULATORS[key]
 
 
-def run_drop(opts: RunOptions, progress=None) -> DropResult:
-    """Run one drop impact (validated first; see `RunOptions`)."""
+def run_drop(
+    opts: RunOptions, progress=None, *, checkpoint: str | None = None, resume: str | None = None
+) -> DropResult:
+    """Run one drop impact (validated first; see `RunOptions`).
+
+    `checkpoint`: write the run in progress to this HDF5 file, flushed after every chunk, with a
+    restart record (`io.ProgressFile`); an interrupted run leaves it readable. `resume`: go on
+    from such a file (its stored configuration; `opts` is then ignored) and append to it.
+    """
+    from .integrator import Monitor
+    from .io import ProgressFile, read_restart
+    from .state import ParticleState
+    from .timestep import steps_per_interval
+
+    rst = None
+    if resume is not None:
+        rst = read_restart(resume)
+        opts = rst["options"]
+        checkpoint = resume
     opts.validate()
     scene = opts.drop()
     dtype = _dtype(opts.precision)
     solver = {**DROP_SOLVER_DEFAULTS, **opts.solver}
     cfg, st0 = scene.build(dtype, shifting=opts.shifting, **solver)
     prm = scene.params(dtype)
-    from .timestep import steps_per_interval
 
     dt_bound, dt_info = choose_dt(opts, scene, cfg.h)
     interval = opts.save_every * scene.time_scale
     nsp, dt = steps_per_interval(interval, dt_bound)
     n_saves = int(round(opts.t_end / opts.save_every))
     sim = simulator_for(cfg, st0.n)
+    resume_arg = None
+    st_start = st0
+    if rst is not None:
+        import jax.numpy as jnp
+
+        if rst["steps_per_save"] != nsp or rst["dt"] != dt:
+            raise ValueError(f"{resume}: its dt / steps per save do not match this version's")
+        arrays = {k: jnp.asarray(v) for k, v in rst["state"].items()}
+        st_start = ParticleState(**arrays)
+        mon = Monitor(**{k: jnp.asarray(v) for k, v in rst["monitor"].items()})
+        resume_arg = (st_start, mon, rst["saves_done"])
+    writer = None
+    on_chunk = None
+    if checkpoint is not None:
+        from .integrator import SAVED_FIELDS
+
+        nf = cfg.n_fluid
+        writer = ProgressFile(
+            checkpoint,
+            opts=opts,
+            scene=scene,
+            cfg=cfg,
+            dt=dt,
+            steps_per_save=nsp,
+            n_saves=n_saves,
+            first={k: getattr(st0, k)[:nf] for k in SAVED_FIELDS},
+            t0=float(st0.t),
+            append=rst is not None,
+        )
+        on_chunk = writer.chunk
     t0 = time.perf_counter()
-    res = sim.simulate(
-        st0,
-        prm,
-        dt=dt,
-        steps_per_save=nsp,
-        n_saves=n_saves,
-        v_bound=dt_info["v_bound"],
-        chunk_saves=max(1, opts.chunk_steps // nsp) if opts.chunk_steps else None,
-        progress=progress,
-    )
+    try:
+        res = sim.simulate(
+            st_start,
+            prm,
+            dt=dt,
+            steps_per_save=nsp,
+            n_saves=n_saves,
+            v_bound=dt_info["v_bound"],
+            chunk_saves=max(1, opts.chunk_steps // nsp) if opts.chunk_steps else None,
+            progress=progress,
+            resume=resume_arg,
+            on_chunk=on_chunk,
+        )
+    except BaseException as e:
+        if writer is not None:  # an interruption stays resumable; a detected failure does not
+            if not isinstance(e, KeyboardInterrupt):
+                writer.f.attrs["status"] = f"failed: {e}"
+            writer.close()
+        raise
+    if writer is not None:
+        writer.close()
+    if rst is not None:  # the saves before the interruption come from the file
+        fields = {k: np.concatenate([rst["particles"][k], res.fields[k][1:]]) for k in res.fields}
+        monitor = {k: np.concatenate([rst["monitor_rows"][k], res.monitor[k]]) for k in res.monitor}
+        t_all = np.concatenate([rst["t"] * scene.time_scale, res.t[1:]])
+        res = res._replace(fields=fields, monitor=monitor, t=t_all, n_steps=nsp * n_saves)
     wall = time.perf_counter() - t0
     T = res.t / scene.time_scale
     spread, height, sizes = diagnostics.spread_and_height(

@@ -493,6 +493,25 @@ class Simulator:
     def _arrays(nbrs):
         return (nbrs.idx, nbrs.reference_position, nbrs.error)
 
+    def _rebuild(self, nbrs, st):
+        """Rebuild the list from `st`'s positions in its own buffers: (list, overflowed)."""
+        entry = self._template(nbrs)
+        if "rebuild" not in entry:
+            template, cfg = entry["template"], self.cfg
+
+            @jax.jit
+            def f(arrays, x, y):
+                pos = list_positions(x, y, cfg)
+                box = jnp.asarray(cfg.box, pos.dtype)
+                nb = self._with_template(template, arrays)
+                # a reference half a box away makes jax-md's update rebuild
+                nb = dataclasses.replace(nb, reference_position=pos + 0.5 * box).update(pos)
+                return self._arrays(nb), did_overflow(nb)
+
+            entry["rebuild"] = f
+        arrays, over = entry["rebuild"](self._arrays(nbrs), st.x, st.y)
+        return self._with_template(entry["template"], arrays), bool(over)
+
     # compiled functions ---------------------------------------------------------------------
     def _initialise_fn(self, nbrs):
         entry = self._template(nbrs)
@@ -562,8 +581,18 @@ class Simulator:
         chunk_saves: int | None = None,
         progress: Callable[[int, int, float], None] | None = None,
         max_reallocations: int = 8,
+        resume: tuple | None = None,
+        on_chunk: Callable | None = None,
     ) -> RunResult:
-        """Run `n_saves` save intervals in chunks; overflow → reallocate and redo the chunk."""
+        """Run `n_saves` save intervals in chunks; overflow → reallocate and redo the chunk.
+
+        The neighbour list is rebuilt from the positions at the start of every chunk, so a run
+        resumed from a chunk boundary repeats the uninterrupted one. `resume = (state, monitor,
+        saves_done)` continues from a chunk-end state (already initialised) with its monitor;
+        the result then holds that state and the remaining saves. `on_chunk(state, monitor,
+        mons, snaps, saves_done)` is called after each finished chunk (e.g. to write a restart
+        file), before `progress`.
+        """
         cfg = self.cfg
         dtype = st0.x.dtype
         if chunk_saves is None:
@@ -576,19 +605,28 @@ class Simulator:
         vb = jnp.asarray(v_bound, dtype)
         nst = jnp.asarray(steps_per_save, jnp.int32)
 
-        t0 = time.perf_counter()
-        st = self._initialise_fn(nbrs)(st0, self._arrays(nbrs), prm)
-        jax.block_until_ready(st)
-        timing["compile"] += time.perf_counter() - t0
-
-        mon = initial_monitor(dtype)
+        if resume is None:
+            t0 = time.perf_counter()
+            st = self._initialise_fn(nbrs)(st0, self._arrays(nbrs), prm)
+            jax.block_until_ready(st)
+            timing["compile"] += time.perf_counter() - t0
+            mon = initial_monitor(dtype)
+            done = 0
+        else:
+            st, mon, done = resume
+        start_done = done
         snaps_all: list = []
         mons_all: list = []
         reallocs = 0
-        done = 0
         extra = 0
+        first_chunk = True
         while done < n_saves:
             n_int = min(chunk_saves, n_saves - done)
+            if not first_chunk:
+                nbrs, over = self._rebuild(nbrs, st)
+                if over:
+                    nbrs = self.allocate(st, extra_capacity=extra)
+            first_chunk = False
             args = (st, self._arrays(nbrs), mon, prm, dt_a, vb, nst)
             fn, ctime = self._compiled_chunk(nbrs, n_int, args)
             timing["compile"] += ctime
@@ -623,6 +661,8 @@ class Simulator:
             snaps_all.append(jax.device_get(snaps))
             mons_all.append(jax.device_get(mons))
             done += n_int
+            if on_chunk is not None:
+                on_chunk(st, mon, snaps_all[-1], mons_all[-1], done)
             if progress is not None:
                 progress(done, n_saves, float(st.t))
 
@@ -634,7 +674,10 @@ class Simulator:
         }
         t = np.concatenate([[float(st0.t)]] + [np.asarray(s["t"]) for s in snaps_all])
         monitor = {
-            name: np.concatenate([np.asarray(getattr(m, name)) for m in mons_all])
+            name: np.concatenate(
+                [np.asarray(getattr(m, name)) for m in mons_all]
+                or [np.zeros((0,), np.asarray(getattr(mon, name)).dtype)]
+            )
             for name in Monitor._fields
         }
         warn = int(mon.warn)
@@ -655,7 +698,7 @@ class Simulator:
             final_state=st,
             dt=float(dt),
             steps_per_save=steps_per_save,
-            n_steps=steps_per_save * n_saves,
+            n_steps=steps_per_save * (n_saves - start_done),
             warnings=warnings,
             timing=timing,
             capacity=int(nbrs.max_occupancy),

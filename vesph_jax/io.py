@@ -409,3 +409,149 @@ def write_sweep(path, result, command_line: list[str] | None = None, *, particle
             pass
         raise
     return path
+
+
+class ProgressFile:
+    """The output file of a run in progress, flushed after every chunk (`drop_run.run_drop`).
+
+    Holds ``/particles/<field>`` and ``/particles/T`` for every finished save, ``/series/T``,
+    ``/series/spread``, ``/series/height``, ``/monitor/<name>``, and in ``/restart`` everything a
+    run needs to go on from the last chunk end: every particle's state (fluid and wall), the
+    monitor, the saves done, the step, t, Δt and the steps per save (the neighbour list is rebuilt
+    from the positions at every chunk start, so it need not be stored). The root attribute
+    ``status`` is "running"; the finished run replaces the file atomically (`write_run`). An
+    interrupted run (Ctrl-C, kill) leaves this file readable with every finished chunk, and
+    `vesph run --resume FILE` goes on from it.
+    """
+
+    def __init__(
+        self, path, *, opts, scene, cfg, dt, steps_per_save, n_saves, first, t0, append=False
+    ):
+        import h5py
+
+        from . import runfile
+
+        self.path = os.fspath(path)
+        self.scene, self.cfg = scene, cfg
+        if append:
+            f = self.f = h5py.File(self.path, "a")
+            done = int(f["restart"].attrs["saves_done"])
+            # drop rows an interruption may have left beyond the last finished chunk
+            for g, n in (("particles", done + 1), ("series", done + 1), ("monitor", done)):
+                for k, ds in f[g].items():
+                    if k != "id" and ds.shape[0] > n:
+                        ds.resize(n, axis=0)
+            return
+        f = self.f = h5py.File(self.path, "w")
+        f.attrs["format"] = "vesph_jax drop-impact run (in progress)"
+        f.attrs["status"] = "running"
+        f.attrs["config_toml"] = runfile.to_text(*runfile.resolved(opts))
+        f.attrs["dt"] = float(dt)
+        f.attrs["steps_per_save"] = int(steps_per_save)
+        f.attrs["n_save_total"] = int(n_saves) + 1
+        f.attrs["d0"] = float(scene.d0)
+        gp = f.create_group("particles")
+        nf = cfg.n_fluid
+        for k, v in first.items():
+            v = np.asarray(v)
+            gp.create_dataset(k, data=v[None], maxshape=(None, nf), chunks=(1, nf))
+        gp.create_dataset("T", data=[t0 / scene.time_scale], maxshape=(None,))
+        gp.create_dataset("id", data=np.arange(nf, dtype=np.int64))
+        gs = f.create_group("series")
+        from . import diagnostics
+
+        sp, hh, _ = diagnostics.spread_and_height(
+            np.asarray(first["x"])[None],
+            np.asarray(first["y"])[None],
+            d0=scene.d0,
+            dx=scene.dx,
+            h=cfg.h,
+        )
+        for k, v in (("T", [t0 / scene.time_scale]), ("spread", sp), ("height", hh)):
+            gs.create_dataset(k, data=np.asarray(v, np.float64), maxshape=(None,))
+        f.create_group("monitor")
+        f.create_group("restart")
+        f.flush()
+
+    def chunk(self, st, mon, snaps, mons, done: int) -> None:
+        """Append a finished chunk's saves and replace the restart state; flush."""
+        from . import diagnostics
+
+        f = self.f
+        gp, gs, gm, gr = f["particles"], f["series"], f["monitor"], f["restart"]
+        n_new = int(np.asarray(snaps["t"]).shape[0])
+        for k in gp:
+            if k in ("T", "id"):
+                continue
+            ds = gp[k]
+            ds.resize(ds.shape[0] + n_new, axis=0)
+            ds[-n_new:] = np.asarray(snaps[k])
+        T_new = np.asarray(snaps["t"], np.float64) / self.scene.time_scale
+        sp, hh, _ = diagnostics.spread_and_height(
+            np.asarray(snaps["x"]),
+            np.asarray(snaps["y"]),
+            d0=self.scene.d0,
+            dx=self.scene.dx,
+            h=self.cfg.h,
+        )
+        for ds, v in ((gp["T"], T_new), (gs["T"], T_new), (gs["spread"], sp), (gs["height"], hh)):
+            ds.resize(ds.shape[0] + n_new, axis=0)
+            ds[-n_new:] = v
+        for name in mons._fields:
+            v = np.asarray(getattr(mons, name))
+            if name not in gm:
+                gm.create_dataset(name, data=v, maxshape=(None,))
+            else:
+                ds = gm[name]
+                ds.resize(ds.shape[0] + n_new, axis=0)
+                ds[-n_new:] = v
+        for group, tree in (("state", st), ("monitor", mon)):
+            items = (
+                {fl.name: getattr(tree, fl.name) for fl in dataclasses.fields(tree)}
+                if group == "state"
+                else tree._asdict()
+            )
+            g = gr.require_group(group)
+            for k, v in items.items():
+                v = np.asarray(v)
+                if k in g:
+                    del g[k]
+                g.create_dataset(k, data=v)
+        gr.attrs["saves_done"] = int(done)
+        gr.attrs["t"] = float(np.asarray(st.t))
+        gr.attrs["step"] = int(np.asarray(st.step))
+        f.flush()
+
+    def close(self) -> None:
+        self.f.close()
+
+
+def read_restart(path) -> dict:
+    """The restart record of a run file in progress (see `ProgressFile`): options, state arrays,
+    monitor arrays, saves done, and the saved particle rows so far."""
+    import h5py
+
+    from . import runfile
+
+    with h5py.File(os.fspath(path), "r") as f:
+        if f.attrs.get("status", "") != "running" or "restart" not in f:
+            raise ValueError(f"{path}: not an interrupted run (nothing to resume)")
+        gr = f["restart"]
+        if "saves_done" not in gr.attrs:
+            raise ValueError(f"{path}: no finished chunk to resume from")
+        text = f.attrs["config_toml"]
+        text = text.decode() if isinstance(text, bytes) else str(text)
+        done = int(gr.attrs["saves_done"])
+        return {
+            "options": runfile.options_from(*runfile.parse_text(text, str(path))),
+            "state": {k: gr["state"][k][()] for k in gr["state"]},
+            "monitor": {k: gr["monitor"][k][()] for k in gr["monitor"]},
+            "saves_done": done,
+            "dt": float(f.attrs["dt"]),
+            "steps_per_save": int(f.attrs["steps_per_save"]),
+            "particles": {
+                k: f["particles"][k][: done + 1] for k in f["particles"] if k not in ("T", "id")
+            },
+            "t": f["particles"]["T"][: done + 1],
+            "monitor_rows": {k: f["monitor"][k][:done] for k in f["monitor"]},
+        }

@@ -1,0 +1,97 @@
+"""Restart: a run resumed from a chunk end equals the uninterrupted run, and a killed `vesph run`
+leaves a readable file with every finished chunk that `--resume` completes."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import h5py
+import numpy as np
+import pytest
+from conftest import TINY_RUN_ARGS
+
+from vesph_jax.drop_run import RunOptions, run_drop
+
+# one save interval (0.1 d0/V, ~77 steps) per chunk
+OPTS = dict(dx=1e-3, t_end=0.4, save_every=0.1, chunk_steps=80, scene={"c": 20.0})
+
+
+class _Stop(KeyboardInterrupt):
+    pass
+
+
+def test_resume_equals_uninterrupted(tmp_path):
+    full = run_drop(RunOptions(**OPTS), checkpoint=str(tmp_path / "a.h5"))
+    path = tmp_path / "b.h5"
+
+    def interrupt(done, total, t):
+        if done == 2:
+            raise _Stop
+
+    with pytest.raises(_Stop):
+        run_drop(RunOptions(**OPTS), progress=interrupt, checkpoint=str(path))
+    with h5py.File(path) as f:
+        assert f.attrs["status"] == "running"
+        assert f["restart"].attrs["saves_done"] == 2
+        assert f["particles/x"].shape[0] == 3
+    resumed = run_drop(None, resume=str(path))
+    assert resumed.n_steps == full.n_steps
+    np.testing.assert_allclose(resumed.T, full.T, rtol=0, atol=1e-12)
+    for name in ("x", "y", "vx", "vy", "rho", "txx", "txy", "tyy", "surface"):
+        a, b = resumed.fields[name], full.fields[name]
+        # same compiled step; the list is rebuilt at every chunk start in both runs
+        np.testing.assert_allclose(
+            a, b, rtol=0, atol=1e-12 * (np.abs(b).max() + 1e-30), err_msg=name
+        )
+    np.testing.assert_allclose(resumed.spread, full.spread, rtol=1e-12)
+    for k in full.monitor:
+        assert resumed.monitor[k].shape == full.monitor[k].shape
+
+
+def test_killed_run_is_readable_and_resumable(tmp_path):
+    out = tmp_path / "k.h5"
+    args = [
+        *TINY_RUN_ARGS,
+        "--t-end",
+        "3",
+        "--set",
+        "chunk_steps=80",
+        "--no-png",
+        "--out",
+        str(out),
+    ]
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "vesph_jax.cli", "run", *args],
+        stderr=subprocess.PIPE,
+        stdout=subprocess.DEVNULL,
+        text=True,
+        env=env,
+    )
+    seen = 0
+    deadline = time.time() + 600
+    while seen < 3 and time.time() < deadline:  # the start line and two finished chunks
+        line = proc.stderr.readline()
+        if not line:
+            break
+        if line.startswith("vesph:") or "[" in line:
+            seen += 1
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=60)
+    assert seen >= 3, "the run did not report two chunks"
+    with h5py.File(out) as f:
+        assert f.attrs["status"] == "running"
+        done = int(f["restart"].attrs["saves_done"])
+        assert done >= 1
+        assert f["particles/x"].shape[0] >= done + 1
+        assert np.all(np.isfinite(f["series/spread"][: done + 1]))
+    from vesph_jax.cli import main
+
+    assert main(["run", "--resume", str(out), "--no-png", "--quiet"]) == 0
+    with h5py.File(out) as f:
+        assert f["series/T"].shape[0] == 31
+        assert "summary" in f and "status" not in f.attrs
