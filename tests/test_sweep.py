@@ -94,3 +94,41 @@ def test_map_mode_equals_vmap_mode(sweep):
             mapped.fields[name], sweep.fields[name], rtol=0, atol=1e-8 * scale
         )
     np.testing.assert_allclose(mapped.members["h_max"], sweep.members["h_max"], atol=1e-9)
+
+
+SHARDED = """
+import json, os
+import jax
+jax.config.update("jax_enable_x64", True)
+import numpy as np
+from vesph_jax.drop_run import RunOptions, run_drop
+from vesph_jax.sweep import run_sweep
+BASE = dict(dx=1e-3, t_end=0.2, save_every=0.1, precision="float64", scene={"height": 0.55, "c": 20.0})
+pts = [(5.0, 1.0, 0.1), (1.0, 2.0, 0.05)]
+res = run_sweep(RunOptions(**BASE), points=pts, mode="vmap")
+err = 0.0
+for k, (re, wi, beta) in enumerate(pts):
+    one = run_drop(RunOptions(**BASE, re=re, wi=wi, beta=beta, dt=res.dt))
+    for name in ("x", "vy", "txx"):
+        b = one.fields[name]
+        err = max(err, float(np.abs(res.fields[name][k] - b).max() / (np.abs(b).max() + 1e-30)))
+print(json.dumps({"devices": jax.device_count(), "sharded_over": res.devices, "err": err}))
+"""
+
+
+@pytest.mark.slow
+def test_batch_sharded_over_two_cpu_devices():
+    """The batch axis sharded over 2 (forced host) devices gives the single runs' results."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
+    p = subprocess.run(
+        [sys.executable, "-c", SHARDED], capture_output=True, text=True, env=env, timeout=900
+    )
+    assert p.returncode == 0, p.stderr[-2000:]
+    out = json.loads(p.stdout.strip().splitlines()[-1])
+    assert out["devices"] == 2 and out["sharded_over"] == 2
+    assert out["err"] < 1e-8

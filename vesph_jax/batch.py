@@ -120,6 +120,7 @@ class BatchResult:
     timing: dict
     capacity: int
     reallocations: int
+    devices: int = 1  # devices the batch axis was sharded over
 
 
 class BatchSimulator:
@@ -131,6 +132,21 @@ class BatchSimulator:
         self.cfg, self.n, self.batch, self.mode = cfg, n, batch, mode
         self.fns = neighbour_fns(cfg, n)
         self._cache: dict = {}
+
+    def sharding(self):
+        """A `NamedSharding` of the batch axis over the local devices, or None.
+
+        Used in vmap mode when there are several devices and they divide the batch. Across
+        hosts the same code runs under `jax.distributed.initialize()` with a mesh of
+        `jax.devices()` (all hosts' devices): each host then holds its members' shards.
+        """
+        devices = jax.devices()
+        if self.mode != "vmap" or len(devices) < 2 or self.batch % len(devices):
+            return None
+        from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+        mesh = Mesh(np.asarray(devices), ("batch",))
+        return NamedSharding(mesh, PartitionSpec("batch"))
 
     def allocate(self, sts: ParticleState, extra_capacity: int = 0, max_tries: int = 8):
         """One neighbour capacity for every member: allocate for the member with the most pairs,
@@ -206,6 +222,9 @@ class BatchSimulator:
         sts = jax.block_until_ready(init(sts0, nbrs, prms))
         timing["compile"] += time.perf_counter() - t0
         mons = stack([it.initial_monitor(dtype)] * b)
+        sharding = self.sharding()
+        if sharding is not None:  # members spread over the devices; jit follows the placement
+            sts, nbrs, mons, prms = jax.device_put((sts, nbrs, mons, prms), sharding)
         dt_a = jnp.asarray(dt, dtype)
         vb = jnp.asarray(v_bound, dtype)
         nst = jnp.asarray(steps_per_save, jnp.int32)
@@ -287,6 +306,7 @@ class BatchSimulator:
             timing=timing,
             capacity=int(nbrs.idx.shape[-1]),
             reallocations=reallocs,
+            devices=len(sharding.device_set) if sharding is not None else 1,
         )
 
 

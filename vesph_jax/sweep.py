@@ -42,6 +42,7 @@ class SweepResult:
     timing: dict
     solver_config: object
     scene: object
+    devices: int = 1  # devices the batch was sharded over (vmap mode, several devices)
 
 
 def product(re: Sequence[float], wi: Sequence[float], beta: Sequence[float]) -> list[tuple]:
@@ -180,6 +181,7 @@ def run_sweep(
         timing=dict(res.timing, simulate_wall=wall),
         solver_config=cfg,
         scene=base,
+        devices=res.devices,
     )
 
 
