@@ -136,11 +136,11 @@ class BatchSimulator:
     def sharding(self):
         """A `NamedSharding` of the batch axis over the local devices, or None.
 
-        Used in vmap mode when there are several devices and they divide the batch. Across
-        hosts the same code runs under `jax.distributed.initialize()` with a mesh of
-        `jax.devices()` (all hosts' devices): each host then holds its members' shards.
+        Used in vmap mode when there are several (local) devices and they divide the batch.
+        Several hosts are not supported yet: their inputs would have to be assembled from each
+        host's members (`jax.make_array_from_process_local_data`) instead of `device_put`.
         """
-        devices = jax.devices()
+        devices = jax.local_devices()
         if self.mode != "vmap" or len(devices) < 2 or self.batch % len(devices):
             return None
         from jax.sharding import Mesh, NamedSharding, PartitionSpec
