@@ -133,6 +133,10 @@ def test_grad_matches_central_difference():
         e = jnp.zeros(2).at[k].set(eps)
         fd = (lj(x0 + e) - lj(x0 - e)) / (2 * eps)
         assert abs(float(g[k]) - float(fd)) <= 1e-4 * abs(float(fd)) + 1e-12, (k, g, fd)
+    # forward mode (memory flat in the horizon) gives the same directional derivative
+    v = jnp.array([0.3, -1.2])
+    _, jv = jax.jit(lambda x: jax.jvp(loss, (x,), (v,)))(x0)
+    np.testing.assert_allclose(float(jv), float(g @ v), rtol=1e-8)
 
 
 def test_overflow_reallocates_and_redoes_the_chunk():
