@@ -162,3 +162,50 @@ def test_newtonian_branch_zero_and_finite_gradients():
     assert np.all(np.isfinite(np.asarray(vals)))
     # the λ₁ = 0 member of the batch equals the single λ₁ = 0 evaluation
     assert float(vals[0]) == float(jax.jit(loss)(jnp.asarray(0.0), jnp.asarray(100.0)))
+
+
+def _run_update(update, k, dt, n, prm):
+    kxx, kxy, kyx, kyy = (jnp.full((1,), v) for v in k)
+
+    def body(_, t):
+        return update(*t, kxx, kxy, kyx, kyy, dt, prm)
+
+    z = jnp.zeros((1,))
+    return jax.jit(lambda: jax.lax.fori_loop(0, n, body, (z, z, z)))()
+
+
+def test_log_conformation_simple_shear_exact_solution():
+    """Log-conformation update (Fattal & Kupferman) in homogeneous simple shear from rest:
+    τ_xy = η_p γ̇ (1 − e^{−t/λ₁}) and τ_xx → 2 η_p λ₁ γ̇² (physics-spec §8), within the
+    O(Δt/λ₁) error of its explicit Euler step (Δt/λ₁ = 1e-3 here)."""
+    from vesph_jax.equations import oldroyd_b_update_log
+    from vesph_jax.parameters import fluid_params
+
+    lam, gd = 0.1, 5.0
+    prm = fluid_params(eta0=2.0, beta=0.25, lam=lam, dtype=jnp.float64)
+    eta_p = float(prm.eta_p)
+    dt = 1e-4
+    for n in (2000, 10000):  # t = 2 λ and 10 λ (steady)
+        txx, txy, tyy = _run_update(oldroyd_b_update_log, (0.0, gd, 0.0, 0.0), dt, n, prm)
+        t = n * dt
+        exact_xy = eta_p * gd * (1 - np.exp(-t / lam))
+        np.testing.assert_allclose(float(txy[0]), exact_xy, rtol=2e-3)
+    np.testing.assert_allclose(float(txx[0]), 2 * eta_p * lam * gd**2, rtol=2e-3)
+    np.testing.assert_allclose(float(tyy[0]), 0.0, atol=1e-6 * eta_p * gd)
+
+
+def test_log_conformation_keeps_positive_definite_where_tau_form_fails():
+    """A strong compression with a large step: the τ-form update loses positive-definiteness of
+    A, the log-conformation update cannot."""
+    from vesph_jax.equations import conformation_det, oldroyd_b_update, oldroyd_b_update_log
+    from vesph_jax.parameters import fluid_params
+
+    prm = fluid_params(eta0=2.0, beta=0.1, lam=0.1, dtype=jnp.float64)
+    k = (0.0, 0.0, 0.0, -60.0)  # compress y at 60 1/s
+    dt, n = 0.02, 5
+    tau = _run_update(oldroyd_b_update, k, dt, n, prm)
+    log = _run_update(oldroyd_b_update_log, k, dt, n, prm)
+    _, eig_tau = conformation_det(*tau, prm)
+    det_log, eig_log = conformation_det(*log, prm)
+    assert float(eig_tau[0]) <= 0.0, "the τ-form should fail here (else the test shows nothing)"
+    assert float(eig_log[0]) > 0.0 and float(det_log[0]) > 0.0

@@ -12,12 +12,14 @@ SHIFT_VELOCITY = ("absolute", "relative")
 WALL_STRESS = ("shepard", "zero")
 WALL_CONTINUITY = ("ghost", "wall")
 WALL_NORMAL_GHOST = ("mirror", "free", "unilateral")
+CONSTITUTIVE = ("tau", "log")
 #: Allowed values of the string-valued choices (checked here and, before any compute, by the CLI).
 CHOICE_VALUES = {
     "shift_velocity": SHIFT_VELOCITY,
     "wall_stress": WALL_STRESS,
     "wall_continuity": WALL_CONTINUITY,
     "wall_normal_ghost": WALL_NORMAL_GHOST,
+    "constitutive": CONSTITUTIVE,
 }
 
 
@@ -71,6 +73,9 @@ class SolverConfig:
             "mirror" (v_g = −ṽ, Adami et al. 2012) or "free" (v_g,n = +ṽ_n: no viscous coupling
             normal to the wall) or "unilateral" (mirrored while the fluid approaches the wall,
             free while it leaves) [choice].
+        constitutive: "tau" (exponential-Euler update of τ_p, spec §2) or "log" (the
+            log-conformation update of Fattal & Kupferman, positive-definite by construction,
+            spec §9) [choice].
         wall_slip: free-slip wall (tangential ghost velocity not reflected); the spec's wall is
             no-slip, this is a sensitivity option [choice].
         n_wall: number of wall particles (they follow the fluid particles).
@@ -109,6 +114,7 @@ class SolverConfig:
     wall_adhesion: bool = True
     wall_normal_ghost: str = "mirror"
     wall_slip: bool = False
+    constitutive: str = "tau"
 
     def __post_init__(self):
         for key, allowed in CHOICE_VALUES.items():

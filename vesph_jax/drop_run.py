@@ -56,6 +56,7 @@ SOLVER_CHOICES = {
     "wall_adhesion": bool,
     "wall_normal_ghost": str,
     "wall_slip": bool,
+    "constitutive": str,
 }
 #: Scene [choice] items settable with `--set KEY=VALUE` (DropImpact fields).
 SCENE_CHOICES = {

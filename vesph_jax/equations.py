@@ -659,6 +659,74 @@ def oldroyd_b_update(txx, txy, tyy, kxx, kxy, kyx, kyy, dt, prm: FluidParams):
     )
 
 
+def _sym_eig(axx, axy, ayy):
+    """Eigen-decomposition of symmetric 2×2 matrices: (l1, l2, cos θ, sin θ), l1 ≥ l2, with the
+    eigenvector of l1 at angle θ (NaN-safe where the matrix is a multiple of I: θ = 0)."""
+    half = 0.5 * (axx + ayy)
+    dif = 0.5 * (axx - ayy)
+    rad2 = dif * dif + axy * axy
+    has = rad2 > 0
+    rad = jnp.sqrt(jnp.where(has, rad2, 1.0)) * has
+    th = 0.5 * jnp.arctan2(jnp.where(has, axy, 0.0), jnp.where(has, dif, 1.0))
+    return half + rad, half - rad, jnp.cos(th), jnp.sin(th)
+
+
+def _sym_fn(l1, l2, c, s):
+    """R diag(l1, l2) Rᵀ as (xx, xy, yy), R = [[c, −s], [s, c]]."""
+    return l1 * c * c + l2 * s * s, (l1 - l2) * c * s, l1 * s * s + l2 * c * c
+
+
+def oldroyd_b_update_log(txx, txy, tyy, kxx, kxy, kyx, kyy, dt, prm: FluidParams):
+    """Log-conformation step of Oldroyd-B (Fattal & Kupferman 2004, 2005): positive-definite
+    by construction [choice for high Wi, physics-spec §9].
+
+    With A = I + (λ₁/η_p) τ = R diag(a₁, a₂) Rᵀ, Ψ = log A, M̃ = Rᵀ k R, B = R diag(M̃₁₁, M̃₂₂) Rᵀ,
+    ω = (a₂ M̃₁₂ + a₁ M̃₂₁)/(a₂ − a₁), Ω = R [[0, ω], [−ω, 0]] Rᵀ (its limit taken at a₁ = a₂):
+    Ψⁿ⁺¹ = Ψⁿ + Δt [Ω Ψ − Ψ Ω + 2B + (e^{−Ψ} − I)/λ₁] (explicit Euler), A = exp Ψ, and
+    τ = (η_p/λ₁)(A − I). Exact Newtonian limit as in `oldroyd_b_update`: τ = 0 where λ₁ = 0; and
+    τ = 0 where η_p = 0 (β = 1), where A is undefined.
+    """
+    newt = newtonian_limit(prm) | (prm.eta_p <= 0)
+    lam = jnp.where(newt, 1.0, prm.lam)
+    ep = jnp.where(newt, 1.0, prm.eta_p)
+    c0 = lam / ep
+    l1, l2, c, s = _sym_eig(1.0 + c0 * txx, c0 * txy, 1.0 + c0 * tyy)
+    tiny = jnp.finfo(txx.dtype).tiny
+    l1 = jnp.maximum(l1, tiny)
+    l2 = jnp.maximum(l2, tiny)
+    # M̃ = Rᵀ k R
+    m11 = c * (kxx * c + kxy * s) + s * (kyx * c + kyy * s)
+    m12 = c * (-kxx * s + kxy * c) + s * (-kyx * s + kyy * c)
+    m21 = -s * (kxx * c + kxy * s) + c * (kyx * c + kyy * s)
+    m22 = -s * (-kxx * s + kxy * c) + c * (-kyx * s + kyy * c)
+    p1, p2 = jnp.log(l1), jnp.log(l2)
+    # in the eigenbasis Ψ̃ = diag(p1, p2) and (ΩΨ − ΨΩ)̃ has off-diagonal ω (p2 − p1)
+    # = (a₂M̃₁₂ + a₁M̃₂₁)(p2 − p1)/(a₂ − a₁); (p2 − p1)/(a₂ − a₁) → 1/a as a₂ → a₁, where the
+    # term becomes M̃₁₂ + M̃₂₁ (at A = I: dΨ/dt = k + kᵀ)
+    gap = l2 - l1
+    distinct = jnp.abs(gap) > 1e-8 * (l1 + l2)
+    ratio = jnp.where(distinct, (p2 - p1) / jnp.where(distinct, gap, 1.0), 2.0 / (l1 + l2))
+    r11 = 2.0 * m11 + (jnp.exp(-p1) - 1.0) / lam
+    r22 = 2.0 * m22 + (jnp.exp(-p2) - 1.0) / lam
+    r12 = (l2 * m12 + l1 * m21) * ratio
+    # back to the lab frame, advance Ψ, exponentiate
+    dxx, dxy, dyy = _sym_fn(r11, r22, c, s)
+    dxy = dxy + r12 * (c * c - s * s)
+    dxx = dxx - 2.0 * r12 * c * s
+    dyy = dyy + 2.0 * r12 * c * s
+    pxx, pxy, pyy = _sym_fn(p1, p2, c, s)
+    pxx, pxy, pyy = pxx + dt * dxx, pxy + dt * dxy, pyy + dt * dyy
+    q1, q2, cc, ss = _sym_eig(pxx, pxy, pyy)
+    axx, axy, ayy = _sym_fn(jnp.exp(q1), jnp.exp(q2), cc, ss)
+    g = ep / lam
+    zero = jnp.zeros_like(txx)
+    return (
+        jnp.where(newt, zero, g * (axx - 1.0)),
+        jnp.where(newt, zero, g * axy),
+        jnp.where(newt, zero, g * (ayy - 1.0)),
+    )
+
+
 def conformation_det(txx, txy, tyy, prm: FluidParams):
     """det A and min eig A of the conformation A = I + (λ₁/η_p) τ_p (1 where A is undefined)."""
     ok = (prm.eta_p > 0) & (prm.lam > 0)
@@ -698,6 +766,7 @@ __all__ = [
     "surface_normals",
     "pass_two",
     "oldroyd_b_update",
+    "oldroyd_b_update_log",
     "laplacian_viscosity",
     "conformation_det",
     "elastic_energy_density",

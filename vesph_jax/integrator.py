@@ -132,9 +132,8 @@ def evaluate(st: ParticleState, idx, prm: FluidParams, cfg: SolverConfig, dt) ->
     if cfg.gradient_correction:
         p1 = eq.correct_velocity_gradient(p1)
     rho = jnp.where(fluid, st.rho + dt * p1.drho, prm.rho0)
-    txx, txy, tyy = eq.oldroyd_b_update(
-        st.txx, st.txy, st.tyy, p1.kxx, p1.kxy, p1.kyx, p1.kyy, dt, prm
-    )
+    update = eq.oldroyd_b_update_log if cfg.constitutive == "log" else eq.oldroyd_b_update
+    txx, txy, tyy = update(st.txx, st.txy, st.tyy, p1.kxx, p1.kxy, p1.kyx, p1.kyy, dt, prm)
     zero = jnp.zeros_like(txx)
     txx, txy, tyy = (jnp.where(fluid, a, zero) for a in (txx, txy, tyy))
     mg = eq.wall_pressure(wp, wv, rho, txx, txy, tyy, prm, cfg)
