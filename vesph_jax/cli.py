@@ -2,7 +2,9 @@
 
     vesph run [--re 5] [--wi 1] [--beta 0.1] [--dx 4e-4] [--t-end 6] [--dt auto|paper|SECONDS]
               [--precision float32|float64] [--shifting|--no-shifting] [--out PATH] [--png PATH]
-              [--set KEY=VALUE ...] [--config FILE.toml|RUN.h5] [--quiet]
+              [--set KEY=VALUE ...] [--config FILE.toml|RUN.h5] [--resume RUN.h5] [--quiet]
+    vesph sweep (the same flags; --re, --wi, --beta take comma-separated lists)
+    vesph plot RUN.h5 | vesph animate RUN.h5
 
 Arguments are checked before jax is imported: a bad value prints one line
 ``vesph: error: ...`` to stderr and exits with status 2. A failed simulation exits with status 1.
