@@ -33,7 +33,7 @@ import numpy as np
 
 from . import integrator as it
 from .config import SolverConfig
-from .neighbours import did_overflow, list_positions, neighbour_fns
+from .neighbours import did_overflow, force_rebuild, list_positions, neighbour_fns
 from .parameters import FluidParams
 from .state import ParticleState
 
@@ -41,10 +41,6 @@ from .state import ParticleState
 def stack(trees: Sequence[Any]):
     """Stack pytrees of identical structure along a new leading (batch) axis."""
     return jax.tree.map(lambda *xs: jnp.stack(xs), *trees)
-
-
-def unstack(tree, b: int):
-    return [jax.tree.map(lambda x, k=k: x[k], tree) for k in range(b)]
 
 
 def needs_rebuild(nbrs, pos, cfg: SolverConfig):
@@ -155,15 +151,12 @@ class BatchSimulator:
         pos = [list_positions(sts.x[k], sts.y[k], cfg) for k in range(self.batch)]
         sizes = [self.fns.allocate(p).max_occupancy for p in pos]
         worst = int(np.argmax(sizes))
-        box = jnp.asarray(cfg.box, pos[0].dtype)
         extra = extra_capacity
         for _ in range(max_tries):
             template = self.fns.allocate(pos[worst], extra_capacity=extra)
-            # a reference half a box away forces jax-md's update to rebuild in the template's buffers
+            # every member's list rebuilt in the template's buffers (one capacity for the batch)
             lists = [
-                dataclasses.replace(template, reference_position=p + 0.5 * box).update(p)
-                if k != worst
-                else template
+                force_rebuild(template, p, cfg) if k != worst else template
                 for k, p in enumerate(pos)
             ]
             if not any(bool(did_overflow(nb)) for nb in lists):
@@ -282,19 +275,10 @@ class BatchSimulator:
         }
         warn = np.asarray(mons.warn)
         c = np.asarray(prms.c)
-        warnings = []
-        for k in range(b):
-            w = []
-            if warn[k] & it.WARN_SPEED:
-                w.append(
-                    f"speed exceeded the a-priori bound {v_bound:.4g} m/s used for the time step "
-                    f"(max {monitor['vmax'][k].max():.4g} m/s)"
-                )
-            if warn[k] & it.WARN_MACH:
-                w.append(
-                    f"Mach number above 0.1 (max {monitor['vmax'][k].max() / float(c[k]):.3f})"
-                )
-            warnings.append(w)
+        warnings = [
+            it.warning_texts(int(warn[k]), float(monitor["vmax"][k].max()), v_bound, float(c[k]))
+            for k in range(b)
+        ]
         return BatchResult(
             t=t,
             fields=fields,
@@ -310,4 +294,4 @@ class BatchSimulator:
         )
 
 
-__all__ = ["stack", "unstack", "needs_rebuild", "batch_step", "batch_interval", "BatchSimulator"]
+__all__ = ["stack", "needs_rebuild", "batch_step", "batch_interval", "BatchSimulator"]

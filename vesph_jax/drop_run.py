@@ -337,13 +337,7 @@ def run_drop(
     )
     summ = diagnostics.summary(T, spread, height, dx=scene.dx, d0=scene.d0)
     mon = res.monitor
-    summ.update(
-        min_pair_over_dx=float(mon["min_pair"].min() / scene.dx),
-        max_mach=float(mon["vmax"].max() / scene.c),
-        max_density_variation=float(mon["drho"].max()),
-        min_det_A=float(mon["min_det"].min()),
-        elastic_wave_speed_over_c=_ce_over_c(scene),
-    )
+    summ.update(monitor_summary(mon, scene), elastic_wave_speed_over_c=_ce_over_c(scene))
     timing = dict(res.timing, simulate_wall=wall)
     eta0, lam = scene.eta0, scene.lam
     en = diagnostics.energies(
@@ -376,6 +370,16 @@ def run_drop(
             "eta_p": (1 - scene.beta) * eta0,
         },
         energies=en,
+    )
+
+
+def monitor_summary(mon: dict, scene: DropImpact) -> dict:
+    """Run-wide extremes of a run's per-interval monitors (arrays [n_save − 1])."""
+    return dict(
+        min_pair_over_dx=float(mon["min_pair"].min() / scene.dx),
+        max_mach=float(mon["vmax"].max() / scene.c),
+        max_density_variation=float(mon["drho"].max()),
+        min_det_A=float(mon["min_det"].min()),
     )
 
 

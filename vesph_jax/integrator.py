@@ -36,7 +36,7 @@ import numpy as np
 
 from . import equations as eq
 from .config import SolverConfig
-from .neighbours import did_overflow, list_positions, neighbour_fns
+from .neighbours import did_overflow, force_rebuild, list_positions, neighbour_fns
 from .parameters import FluidParams
 from .state import ParticleState
 
@@ -56,6 +56,19 @@ ERROR_NAMES = {
     ERR_WALL_WINDOW: "more fluid-wall pairs than the static wall-pair window holds "
     "(raise SolverConfig.wall_pairs_per_particle)",
 }
+
+
+def warning_texts(warn: int, vmax: float, v_bound: float, c: float) -> list[str]:
+    """The run's warnings from its sticky warning bits, max speed [m/s], bound and sound speed."""
+    out = []
+    if warn & WARN_SPEED:
+        out.append(
+            f"speed exceeded the a-priori bound {v_bound:.4g} m/s used for the time step "
+            f"(max {vmax:.4g} m/s)"
+        )
+    if warn & WARN_MACH:
+        out.append(f"Mach number above 0.1 (max {vmax / c:.3f})")
+    return out
 
 
 class SimulationError(RuntimeError):
@@ -501,10 +514,7 @@ class Simulator:
             @jax.jit
             def f(arrays, x, y):
                 pos = list_positions(x, y, cfg)
-                box = jnp.asarray(cfg.box, pos.dtype)
-                nb = self._with_template(template, arrays)
-                # a reference half a box away makes jax-md's update rebuild
-                nb = dataclasses.replace(nb, reference_position=pos + 0.5 * box).update(pos)
+                nb = force_rebuild(self._with_template(template, arrays), pos, cfg)
                 return self._arrays(nb), did_overflow(nb)
 
             entry["rebuild"] = f
@@ -618,14 +628,14 @@ class Simulator:
         mons_all: list = []
         reallocs = 0
         extra = 0
-        first_chunk = True
+        fresh = True  # the list was just built from `st` (allocation): no rebuild needed
         while done < n_saves:
             n_int = min(chunk_saves, n_saves - done)
-            if not first_chunk:
+            if not fresh:
                 nbrs, over = self._rebuild(nbrs, st)
                 if over:
                     nbrs = self.allocate(st, extra_capacity=extra)
-            first_chunk = False
+            fresh = False
             args = (st, self._arrays(nbrs), mon, prm, dt_a, vb, nst)
             fn, ctime = self._compiled_chunk(nbrs, n_int, args)
             timing["compile"] += ctime
@@ -650,6 +660,7 @@ class Simulator:
                     nbrs = self.allocate(st, extra_capacity=extra)
                     if nbrs.max_occupancy >= 1.5 * old:
                         break
+                fresh = True
                 timing["allocate"] += time.perf_counter() - t0
                 continue  # redo the chunk from its start state
             if err:
@@ -679,17 +690,7 @@ class Simulator:
             )
             for name in Monitor._fields
         }
-        warn = int(mon.warn)
-        warnings = []
-        if warn & WARN_SPEED:
-            warnings.append(
-                f"speed exceeded the a-priori bound {v_bound:.4g} m/s used for the time step "
-                f"(max {monitor['vmax'].max():.4g} m/s)"
-            )
-        if warn & WARN_MACH:
-            warnings.append(
-                f"Mach number above 0.1 (max {monitor['vmax'].max() / float(prm.c):.3f})"
-            )
+        warnings = warning_texts(int(mon.warn), float(monitor["vmax"].max()), v_bound, float(prm.c))
         return RunResult(
             t=t,
             fields=fields,

@@ -152,8 +152,24 @@ def _dataset(group, name, data, **kw):
     return ds
 
 
-def _write(f, result, command_line: list[str]) -> None:
+def _common_attrs(f, fmt: str, command_line: list[str]) -> _Attrs:
+    """The /conventions group and the root attributes every vesph file has; returns the root's
+    `_Attrs` (the caller adds its own and calls `finish`)."""
     from . import diagnostics
+
+    c = _Attrs(f.create_group("conventions"))
+    for k, v in diagnostics.CONVENTIONS.items():
+        c[k] = v
+    c.finish()
+    a = _Attrs(f)
+    a["format"] = fmt
+    a["format_version"] = FORMAT_VERSION
+    a["created"] = datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
+    a["command_line"] = " ".join(command_line)
+    return a
+
+
+def _write(f, result, command_line: list[str]) -> None:
 
     scene = result.scene
     opts = result.options
@@ -221,17 +237,8 @@ def _write(f, result, command_line: list[str]) -> None:
     for k, v in result.summary.items():
         a[k] = v
     a.finish()
-    a = _Attrs(f.create_group("conventions"))
-    for k, v in diagnostics.CONVENTIONS.items():
-        a[k] = v
-    a.finish()
-
     # root attributes ---------------------------------------------------------------------------
-    a = _Attrs(f)
-    a["format"] = "vesph_jax drop-impact run"
-    a["format_version"] = FORMAT_VERSION
-    a["created"] = datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
-    a["command_line"] = " ".join(command_line)
+    a = _common_attrs(f, "vesph_jax drop-impact run", command_line)
     a["command_argv"] = list(command_line)
     scene_fields = dataclasses.asdict(scene)
     for k, v in scene_fields.items():
@@ -261,24 +268,17 @@ def _write(f, result, command_line: list[str]) -> None:
     a.finish()
 
 
-def write_run(path, result, command_line: list[str] | None = None, *, xdmf: bool = True) -> str:
-    """Write `result` (a `drop_run.DropResult`) to the HDF5 file `path`; returns the path.
-
-    The file appears atomically: it is written to a temporary file in the same directory and
-    renamed over `path` only when complete. With `xdmf`, the ParaView description `path` with
-    suffix `.xdmf` is written next to it (`paraview.write_xdmf`).
-    """
+def _write_atomic(path: str, fill) -> None:
+    """Create the HDF5 file `path` atomically: `fill(h5py.File)` writes a temporary file in the
+    same directory, which is renamed over `path` only when complete."""
     import h5py
 
-    path = os.fspath(path)
-    if command_line is None:
-        command_line = list(sys.argv)
     directory = os.path.dirname(os.path.abspath(path))
     fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(path)}.", suffix=".tmp", dir=directory)
     os.close(fd)
     try:
         with h5py.File(tmp, "w") as f:
-            _write(f, result, command_line)
+            fill(f)
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600
@@ -289,6 +289,19 @@ def write_run(path, result, command_line: list[str] | None = None, *, xdmf: bool
         except OSError:
             pass
         raise
+
+
+def write_run(path, result, command_line: list[str] | None = None, *, xdmf: bool = True) -> str:
+    """Write `result` (a `drop_run.DropResult`) to the HDF5 file `path`; returns the path.
+
+    The file appears atomically: it is written to a temporary file in the same directory and
+    renamed over `path` only when complete. With `xdmf`, the ParaView description `path` with
+    suffix `.xdmf` is written next to it (`paraview.write_xdmf`).
+    """
+    path = os.fspath(path)
+    if command_line is None:
+        command_line = list(sys.argv)
+    _write_atomic(path, lambda f: _write(f, result, command_line))
     if xdmf:
         from .paraview import write_xdmf
 
@@ -350,64 +363,43 @@ def write_sweep(path, result, command_line: list[str] | None = None, *, particle
     * root attributes: ``config_toml`` (the resolved base configuration; the members' re, wi, beta
       are in /members), dt, n_steps, timing, warnings (per member), versions, command line.
     """
-    import h5py
-
-    from . import diagnostics, runfile
+    from . import runfile
 
     path = os.fspath(path)
     if command_line is None:
         command_line = list(sys.argv)
-    directory = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(path)}.", suffix=".tmp", dir=directory)
-    os.close(fd)
-    try:
-        with h5py.File(tmp, "w") as f:
-            f.attrs["config_toml"] = runfile.to_text(
-                *runfile.resolved(result.options),
-                header="resolved base configuration of this sweep (members in /members)",
-            )
-            gs = f.create_group("series")
-            gs.attrs["description"] = "row b is member b of /members; columns are the save times T"
-            _dataset(gs, "T", np.asarray(result.T, np.float64))
-            _dataset(gs, "spread", np.asarray(result.spread, np.float64))
-            _dataset(gs, "height", np.asarray(result.height, np.float64))
-            gm = f.create_group("members")
-            for k, v in result.members.items():
-                gm.create_dataset(k, data=np.asarray(v))
-            gmon = f.create_group("monitor")
-            for k, v in result.monitor.items():
-                _dataset(gmon, k, np.asarray(v))
-            if particles:
-                gp = f.create_group("particles")
-                for k, v in result.fields.items():
-                    _dataset(gp, k, np.asarray(v), compression="gzip", compression_opts=4)
-            a = _Attrs(f.create_group("conventions"))
-            for k, v in diagnostics.CONVENTIONS.items():
-                a[k] = v
-            a.finish()
-            a = _Attrs(f)
-            a["format"] = "vesph_jax drop-impact sweep"
-            a["format_version"] = FORMAT_VERSION
-            a["created"] = datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
-            a["command_line"] = " ".join(command_line)
-            a["n_members"] = int(len(result.members["re"]))
-            a["dt"] = float(result.dt)
-            a["n_steps"] = int(result.n_steps)
-            a["timing"] = dict(result.timing)
-            a["warnings"] = [list(w) for w in result.warnings]
-            a["versions"] = versions()
-            a["scene_fields"] = dataclasses.asdict(result.scene)
-            a.finish()
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
+
+    def fill(f):
+        f.attrs["config_toml"] = runfile.to_text(
+            *runfile.resolved(result.options),
+            header="resolved base configuration of this sweep (members in /members)",
+        )
+        gs = f.create_group("series")
+        gs.attrs["description"] = "row b is member b of /members; columns are the save times T"
+        _dataset(gs, "T", np.asarray(result.T, np.float64))
+        _dataset(gs, "spread", np.asarray(result.spread, np.float64))
+        _dataset(gs, "height", np.asarray(result.height, np.float64))
+        gm = f.create_group("members")
+        for k, v in result.members.items():
+            gm.create_dataset(k, data=np.asarray(v))
+        gmon = f.create_group("monitor")
+        for k, v in result.monitor.items():
+            _dataset(gmon, k, np.asarray(v))
+        if particles:
+            gp = f.create_group("particles")
+            for k, v in result.fields.items():
+                _dataset(gp, k, np.asarray(v), compression="gzip", compression_opts=4)
+        a = _common_attrs(f, "vesph_jax drop-impact sweep", command_line)
+        a["n_members"] = int(len(result.members["re"]))
+        a["dt"] = float(result.dt)
+        a["n_steps"] = int(result.n_steps)
+        a["timing"] = dict(result.timing)
+        a["warnings"] = [list(w) for w in result.warnings]
+        a["versions"] = versions()
+        a["scene_fields"] = dataclasses.asdict(result.scene)
+        a.finish()
+
+    _write_atomic(path, fill)
     return path
 
 

@@ -50,6 +50,15 @@ def list_positions(x, y, cfg: SolverConfig):
     return jnp.stack([px, py], axis=-1)
 
 
+def force_rebuild(nbrs, pos, cfg: SolverConfig):
+    """Rebuild `nbrs` from `pos` in its own buffers (same capacity, check `did_overflow`): a
+    reference position half a box away makes jax-md's `update` rebuild whatever moved."""
+    import dataclasses
+
+    box = jnp.asarray(cfg.box, pos.dtype)
+    return dataclasses.replace(nbrs, reference_position=pos + 0.5 * box).update(pos)
+
+
 def did_overflow(nbrs) -> jnp.ndarray:
     """Boolean (0-d) overflow flag of a jax-md list (neighbour or cell-list buffer)."""
     return nbrs.did_buffer_overflow != 0

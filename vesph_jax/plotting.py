@@ -252,10 +252,10 @@ def plot_sweep(h5_path, png_path) -> str:
 COLOUR_FIELDS = ("txx", "txy", "tyy", "p", "speed", "surface", "rho", "vx", "vy")
 
 
-def _colour_values(f, name: str, k=slice(None)):
+def _colour_values(f, name: str):
     if name == "speed":
-        return np.hypot(f["particles/vx"][k], f["particles/vy"][k])
-    return f["particles"][name][k]
+        return np.hypot(f["particles/vx"][()], f["particles/vy"][()])
+    return f["particles"][name][()]
 
 
 def animate_run(h5_path, out_path, field: str = "txx", fps: int = 12, dpi: int = 90) -> str:

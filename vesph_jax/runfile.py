@@ -166,7 +166,7 @@ def _toml_value(v) -> str:
     raise TypeError(f"cannot write {v!r} to TOML")
 
 
-def resolved(opts, out: str | None = None, png: str | None = None) -> tuple[dict, dict]:
+def resolved(opts) -> tuple[dict, dict]:
     """(flags, settings) of a `RunOptions` with every scene, solver and run choice made explicit."""
     from .config import SolverConfig
     from .drop_run import DROP_SOLVER_DEFAULTS, RUN_CHOICES, SCENE_CHOICES, SOLVER_CHOICES
@@ -181,10 +181,6 @@ def resolved(opts, out: str | None = None, png: str | None = None) -> tuple[dict
         "precision": opts.precision,
         "shifting": bool(opts.shifting),
     }
-    if out is not None:
-        flags["out"] = out
-    if png is not None:
-        flags["png"] = png
     scene = opts.drop()
     settings = {k: getattr(scene, k) for k in SCENE_CHOICES}
     defaults = {f.name: f.default for f in dataclasses.fields(SolverConfig)}

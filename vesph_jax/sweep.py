@@ -22,7 +22,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from . import diagnostics
-from .drop_run import DROP_SOLVER_DEFAULTS, RunOptions, _dtype, choose_dt
+from .drop_run import DROP_SOLVER_DEFAULTS, RunOptions, _dtype, choose_dt, monitor_summary
 
 
 @dataclasses.dataclass
@@ -143,12 +143,7 @@ def run_sweep(
             res.fields["x"][k], res.fields["y"][k], d0=base.d0, dx=base.dx, h=cfg.h
         )
         s = diagnostics.summary(T, sp, hh, dx=base.dx, d0=base.d0)
-        s.update(
-            min_pair_over_dx=float(res.monitor["min_pair"][k].min() / base.dx),
-            max_mach=float(res.monitor["vmax"][k].max() / base.c),
-            max_density_variation=float(res.monitor["drho"][k].max()),
-            min_det_A=float(res.monitor["min_det"][k].min()),
-        )
+        s.update(monitor_summary({n: v[k] for n, v in res.monitor.items()}, base))
         spreads.append(sp)
         heights.append(hh)
         summaries.append(s)
