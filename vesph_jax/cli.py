@@ -60,8 +60,11 @@ def _dt_arg(text: str):
         ) from None
 
 
-def _add_run_flags(p, d: dict, *, lists: bool, out_default: str) -> None:
-    """The flags shared by `run` and `sweep` (`lists`: --re, --wi, --beta take comma lists)."""
+def _add_run_flags(
+    p, d: dict, *, lists: bool, out_default: str, resume: bool | None = None
+) -> None:
+    """The flags shared by `run`, `sweep` and `fit` (`lists`: --re, --wi, --beta take comma
+    lists; `resume`: add --resume, default: when not `lists`)."""
     num = _float_list if lists else float
     p.add_argument(
         "--re",
@@ -132,7 +135,7 @@ def _add_run_flags(p, d: dict, *, lists: bool, out_default: str) -> None:
         help="override a scene, solver or run item (repeatable); keys listed below",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    if not lists:
+    if (not lists) if resume is None else resume:
         p.add_argument(
             "--resume",
             default=None,
@@ -203,6 +206,51 @@ def build_parser() -> argparse.ArgumentParser:
         "(faster per member on a CPU); auto: map on a CPU, vmap otherwise (default)",
     )
     parser.sweep_parser = sw
+    ft = subs.add_parser(
+        "fit",
+        help="fit Wi (optionally beta) to an observed d(T)/h(T) curve by gradient descent",
+        description=(
+            "Fit the Weissenberg number (and optionally beta) of the drop-impact scene to an\n"
+            "observed spreading width d(T) and/or bounce height h(T): an HDF5 run file, or a\n"
+            "CSV with the header T,spread,height (units of d0 and d0/V, blank: not observed).\n"
+            "optax L-BFGS with a backtracking line search on ln Wi (logit beta), gradients by\n"
+            "forward-mode jax.jvp through the whole rollout. Points with T > --t-end are left\n"
+            "out. Writes OUT (JSON: fitted values, loss history, curves) and a PNG; prints\n"
+            "the fitted value on its last line as 'wi = VALUE'. Use --precision float64."
+        ),
+        epilog=_set_help(),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    _add_run_flags(ft, d, lists=False, out_default="vesph_fit.json", resume=False)
+    ft.add_argument("--observed", required=True, help="observed curve: run .h5 or .csv")
+    ft.add_argument(
+        "--param", default="wi", help="fitted parameter(s): wi, beta or wi,beta (default: wi)"
+    )
+    ft.add_argument(
+        "--init",
+        default="0.3",
+        help="start value(s), comma-separated in the order of --param (default: 0.3)",
+    )
+    ft.add_argument("--max-iter", type=int, default=20, help="iterations (default: 20)")
+    ft.add_argument(
+        "--optimizer", choices=("lbfgs", "adam"), default="lbfgs", help="optax optimiser"
+    )
+    ft.add_argument(
+        "--learning-rate", type=float, default=0.1, help="adam's step in ln Wi (default: 0.1)"
+    )
+    ft.add_argument(
+        "--gradient",
+        choices=("forward", "reverse", "reverse-nested"),
+        default="forward",
+        help="jax.jvp (default), jax.grad with per-step or nested checkpointing",
+    )
+    ft.add_argument(
+        "--height-weight", type=float, default=1.0, help="weight of h(T) in the loss (default 1)"
+    )
+    ft.add_argument(
+        "--t-min", type=float, default=0.0, help="leave out observed points with T < T_MIN"
+    )
+    parser.fit_parser = ft
     pl = subs.add_parser("plot", help="PNG of a run file: d(T), h(T) and coloured snapshots")
     pl.add_argument("run", help="HDF5 file of `vesph run`")
     pl.add_argument("--out", default=None, help="PNG path (default: RUN with suffix .png)")
@@ -623,6 +671,98 @@ def cmd_sweep(args, argv: list[str]) -> int:
     return EXIT_OK
 
 
+def fit_from_args(args):
+    """Check the `fit` arguments: (RunOptions, params, init, out, png)."""
+    params = [p.strip() for p in args.param.split(",") if p.strip()]
+    valid = ("wi", "beta")
+    if not params or len(set(params)) != len(params) or not set(params) <= set(valid):
+        raise UsageError(f"--param must name distinct items of {valid}, got {args.param!r}")
+    try:
+        init = [float(v) for v in args.init.split(",")]
+    except ValueError:
+        raise UsageError(f"--init expects comma-separated numbers, got {args.init!r}") from None
+    if len(init) != len(params):
+        raise UsageError(f"--init gives {len(init)} value(s) for {len(params)} --param item(s)")
+    for p, v in zip(params, init, strict=True):
+        if p == "wi" and not (math.isfinite(v) and v > 0):
+            raise UsageError(f"--init: wi must be > 0, got {v!r}")
+        if p == "beta" and not (math.isfinite(v) and 0 < v < 1):
+            raise UsageError(f"--init: beta must lie in (0, 1), got {v!r}")
+    if args.max_iter < 1:
+        raise UsageError(f"--max-iter must be >= 1, got {args.max_iter}")
+    if not (math.isfinite(args.learning_rate) and args.learning_rate > 0):
+        raise UsageError(f"--learning-rate must be > 0, got {args.learning_rate!r}")
+    if not (math.isfinite(args.height_weight) and args.height_weight >= 0):
+        raise UsageError(f"--height-weight must be >= 0, got {args.height_weight!r}")
+    if not os.path.isfile(args.observed):
+        raise UsageError(f"--observed {args.observed!r} is not a file")
+    opts, out, png = options_from_args(args)
+    return opts, params, dict(zip(params, init, strict=True)), out, png
+
+
+def cmd_fit(args, argv: list[str]) -> int:
+    opts, params, init, out, png = fit_from_args(args)  # before any jax import
+    from .fit import FitProblem, fit, plot_fit, read_observation, write_fit
+
+    try:
+        obs = read_observation(args.observed).window(args.t_min, opts.t_end)
+        if obs.T.size == 0:
+            raise ValueError(f"no observed point with {args.t_min} <= T <= {opts.t_end}")
+        prob = FitProblem(
+            opts, obs, params, height_weight=args.height_weight, gradient=args.gradient
+        )
+    except (ValueError, OSError) as e:
+        raise UsageError(f"--observed: {e}") from None
+    if opts.precision != "float64":
+        print(
+            "vesph fit: warning: float32 gradients through a long rollout are noisy; "
+            "use --precision float64",
+            file=sys.stderr,
+        )
+    start = ", ".join(f"{k} = {v:g}" for k, v in init.items())
+    print(
+        f"vesph fit: {len(obs.T)} observed times up to T = {obs.T[-1]:g} from {args.observed}; "
+        f"start {start}; dt = {prob.dt:.4g} s, {prob.steps_per_save * prob.n_saves} steps "
+        f"per run"
+    )
+
+    def progress(row):
+        if args.quiet:
+            return
+        vals = ", ".join(f"{k} = {row[k]:.6g}" for k in params)
+        print(
+            f"  iter {row['iter']:3d}  {vals}  loss {row['loss']:.4e}  "
+            f"grad {', '.join(f'{g:.3e}' for g in row['grad'])}  ({row['wall']:.0f} s)",
+            flush=True,
+        )
+
+    res = fit(
+        prob,
+        init,
+        optimizer=args.optimizer,
+        max_iter=args.max_iter,
+        learning_rate=args.learning_rate,
+        progress=progress,
+    )
+    try:
+        write_fit(os.path.splitext(out)[0], res, ["vesph", *argv])
+        if png and os.path.abspath(png) != os.path.abspath(os.path.splitext(out)[0] + ".png"):
+            plot_fit(res, png)
+    except OSError as e:
+        print(f"vesph: error: could not write {out!r}: {e}", file=sys.stderr)
+        return EXIT_FAILED
+    status = "converged" if res.converged else "NOT converged"
+    print(
+        f"vesph fit: {status}: {res.message}; {res.n_simulations} simulations, "
+        f"{res.wall:.0f} s; history {os.path.splitext(out)[0]}.json"
+    )
+    if not res.converged:
+        print(f"vesph fit: warning: the fit did not converge: {res.message}", file=sys.stderr)
+    for k in sorted(params, key=lambda p: p == "wi"):
+        print(f"{k} = {res.params[k]:.6g}")
+    return EXIT_OK if res.converged else EXIT_FAILED
+
+
 def cmd_picture(args) -> int:
     """`vesph plot RUN.h5` and `vesph animate RUN.h5`."""
     if not os.path.isfile(args.run):
@@ -685,6 +825,10 @@ def main(argv: list[str] | None = None) -> int:
             if args.config is not None:
                 args = _apply_config(parser, argv, args.config, parser.sweep_parser)
             return cmd_sweep(args, argv)
+        if args.command == "fit":
+            if args.config is not None:
+                args = _apply_config(parser, argv, args.config, parser.fit_parser)
+            return cmd_fit(args, argv)
         raise UsageError(f"unknown command {args.command!r}")  # pragma: no cover
     except UsageError as e:
         print(f"vesph: error: {e}", file=sys.stderr)

@@ -397,9 +397,15 @@ def rollout(
     steps_per_save: int,
     n_saves: int,
     v_bound,
-    checkpoint: bool = True,
+    checkpoint: bool | str = True,
 ):
     """Pure, differentiable and vmappable rollout: `n_saves` intervals of `steps_per_save` steps.
+
+    `checkpoint` (reverse mode): True re-computes each step in the backward pass and stores one
+    carry per step (memory linear in the horizon, about a tenth of storing the residuals);
+    "nested" also re-computes each save interval, so the backward pass stores one carry per
+    save plus one per step of a single interval (memory ~ n_saves + steps_per_save, sub-linear
+    in the horizon) for about one more forward pass of cost; False stores every residual.
 
     The neighbour list cannot be reallocated inside a trace: size it with a forward run first
     (`simulate`, or `allocate_neighbours` with spare capacity) and check the returned monitor's
@@ -419,10 +425,14 @@ def rollout(
             v_bound,
             steps_per_save,
             static_steps=True,
-            checkpoint=checkpoint,
+            checkpoint=bool(checkpoint),
         )
         return (s, nb, m), (m, snap)
 
+    if checkpoint not in (True, False, "nested"):
+        raise ValueError(f"checkpoint must be True, False or 'nested', got {checkpoint!r}")
+    if checkpoint == "nested":
+        interval = jax.checkpoint(interval)
     mon = initial_monitor(st.x.dtype)
     (st, nbrs, _), (mons, snaps) = jax.lax.scan(interval, (st, nbrs, mon), None, length=n_saves)
     return st, nbrs, mons, snaps
