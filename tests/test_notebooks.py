@@ -21,7 +21,12 @@ COARSE = {
 
 def test_notebooks_exist():
     names = {p.name for p in NOTEBOOKS}
-    assert {"drop_impact_tour.ipynb", "validation.ipynb"} <= names
+    assert {
+        "drop_impact_tour.ipynb",
+        "validation.ipynb",
+        "sweep.ipynb",
+        "inverse_fit.ipynb",
+    } <= names
 
 
 @pytest.mark.slow
@@ -47,5 +52,11 @@ def test_notebook_executes(path, tmp_path, monkeypatch):
     if path.stem == "validation":
         assert ns["err"] < 0.04  # L/dx = 20: within 4 % of u_bar of the series (measured 3.4 %)
         assert abs(float(ns["txy"][0]) - ns["exact"]) < 1e-6 * abs(ns["exact"])
+    if path.stem == "sweep":
+        assert os.path.exists(tmp_path / "sweep.h5") and ns["res"].spread.shape[0] == 3
+    if path.stem == "inverse_fit":
+        print("notebook fit:", ns["res"].params, ns["res"].message)
+        assert ns["res"].converged, ns["res"].message
+        assert abs(ns["res"].params["wi"] - 1.0) < 0.05  # observation made at Wi* = 1
     if path.stem == "drop_impact_tour":
         assert os.path.exists(tmp_path / "tour_run.xdmf")

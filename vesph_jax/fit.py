@@ -29,7 +29,10 @@ flat in the horizon, cost ~ 2–3 forward runs for one parameter); `"reverse"`: 
 the per-step checkpointing of `integrator.rollout` (or `"reverse-nested"`: sub-linear memory).
 
 **Optimiser.** optax L-BFGS with a backtracking (Armijo) line search whose trial points are
-forward runs (`optimizer="lbfgs"`, default), or `optax.adam` (`optimizer="adam"`). A trial
+forward runs (`optimizer="lbfgs"`, default), or `optax.adam` (`optimizer="adam"`). The optimiser
+sees the loss divided by its value at the start point, so L-BFGS's first step (which optax caps
+at unit length) is a unit step in ln Wi rather than one of the loss's arbitrary size; where a
+step meets negative curvature (Δθ·Δg ≤ 0) the L-BFGS memory is dropped. A trial
 point whose run fails (neighbour overflow, non-finite values) has loss +inf, so the line search
 never accepts it; a failure at an accepted point reallocates the neighbour list (overflow) or
 stops the fit with the reason.
@@ -552,6 +555,8 @@ def fit(
     else:
         opt = optax.adam(learning_rate)
     state = opt.init(theta)
+    prev = None
+    scale = 1.0
     history: list = []
     converged, message = False, ""
     ev = None
@@ -578,12 +583,26 @@ def fit(
         if float(jnp.linalg.norm(g)) < gtol:
             converged, message = True, f"gradient norm below {gtol:g} at iteration {it}"
             break
+        if it == 0:
+            # the optimiser sees L / L(start): L-BFGS's first step is then a unit step in θ
+            # (optax caps it at 1/|g|), not |g| of whatever units the loss has
+            scale = 1.0 / ev.loss if ev.loss > 0 and math.isfinite(ev.loss) else 1.0
+        gs = g * scale
         if optimizer == "lbfgs":
+            if prev is not None and float(jnp.vdot(theta - prev[0], gs - prev[1])) <= 0:
+                state = opt.init(theta)  # negative curvature along the step: drop the memory
+            prev = (theta, gs)
             upd_fn = _lbfgs_update(problem, opt)
-            updates, state = upd_fn(g, state, theta, jnp.asarray(ev.loss, problem.dtype))
+            updates, state = upd_fn(
+                gs,
+                state,
+                theta,
+                jnp.asarray(ev.loss * scale, problem.dtype),
+                jnp.asarray(scale, problem.dtype),
+            )
             problem.n_simulations += int(_linesearch_evals(state))
         else:
-            updates, state = opt.update(g, state, theta)
+            updates, state = opt.update(gs, state, theta)
         new = jnp.clip(optax.apply_updates(theta, updates), lo, hi)
         step = float(jnp.max(jnp.abs(new - theta)))
         theta = new
@@ -648,8 +667,10 @@ def _lbfgs_update(problem: FitProblem, opt):
 
         loss = problem.loss_fn()
 
-        def upd(g, state, theta, value):
-            return opt.update(g, state, theta, value=value, grad=g, value_fn=loss)
+        def upd(g, state, theta, value, scale):
+            return opt.update(
+                g, state, theta, value=value, grad=g, value_fn=lambda t: loss(t) * scale
+            )
 
         problem._fns["lbfgs"] = jax.jit(upd)
     return problem._fns["lbfgs"]

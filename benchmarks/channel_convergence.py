@@ -1,0 +1,166 @@
+"""Start-up planar Poiseuille flow in the periodic SPH channel: convergence against the series.
+
+    python benchmarks/channel_convergence.py [--res 10,20,40,80] [--newtonian-res 10,20,40] [--out benchmarks/results/channel_convergence]
+
+Cases (L = 10 mm, ρ = 1000 kg/m³, η₀ = 1 Pa·s, F = 1.2 m/s², c = 1 m/s, float64, t ≤ 10 λ₁ of
+the first case, 100 saves):
+
+* `oldroyd_b_E0.25`: E = η₀λ₁/(ρL²) = 0.25, β = 1/9 (physics-spec §8; Waters & King 1970);
+* `oldroyd_b_E1_beta0.05`: E = 1, β = 0.05 (strongly elastic);
+* `newtonian`: λ₁ = 0, β = 1 (Morris et al. 1997, eq. 22).
+
+For every case and L/Δx: the centreline error max_t |u_c − u_series(y_c, t)| / ū∞ (the two
+particle rows next to y = L/2, each against the series at its own y), the profile error
+max_t max_i |u_i − u_series(y_i, t)| / ū∞, the error history, and the observed order
+p = log2(e(L/Δx) / e(2 L/Δx)). Writes PREFIX.json and PREFIX.png.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import sys
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+
+import jax  # noqa: E402
+
+jax.config.update("jax_enable_x64", True)
+import jax.numpy as jnp  # noqa: E402
+
+from vesph_jax.analytic import newtonian_poiseuille, waters_king  # noqa: E402
+from vesph_jax.integrator import Simulator  # noqa: E402
+from vesph_jax.scenes.layer import PeriodicLayer  # noqa: E402
+from vesph_jax.timestep import stable_dt, steps_per_interval  # noqa: E402
+
+L, RHO, ETA0, F, C = 0.01, 1000.0, 1.0, 1.2, 1.0
+NU = ETA0 / RHO
+UBAR = F * L * L / (12 * NU)
+LAM_REF = 0.25 * RHO * L * L / ETA0  # λ₁ of E = 0.25: the time unit of every case
+CASES = {
+    "oldroyd_b_E0.25": dict(E=0.25, beta=1 / 9),
+    "oldroyd_b_E1_beta0.05": dict(E=1.0, beta=0.05),
+    "newtonian": dict(E=0.0, beta=1.0),
+}
+
+
+def series(y, t, E, beta):
+    if E == 0:
+        return newtonian_poiseuille(y, t, F=F, L=L, nu=NU)
+    return waters_king(y, t, F=F, L=L, nu0=NU, lam=E * RHO * L * L / ETA0, beta=beta)
+
+
+def run(nres, E, beta, n_saves=100):
+    dx = L / nres
+    lam = E * RHO * L * L / ETA0
+    lay = PeriodicLayer(dx=dx, width=L / 2, depth=L, c=C, eta=ETA0, top_wall=True, g=0.0)
+    cfg, st = lay.build(jnp.float64)
+    prm = lay.params(jnp.float64, lam=lam, beta=beta, gx=F, gy=0.0)
+    dt_max, active, _ = stable_dt(
+        h=cfg.h, rho0=RHO, c=C, eta0=ETA0, beta=beta, lam=lam, g=0.0, v_bound=3 * UBAR
+    )
+    t_end = 10 * LAM_REF
+    nsp, dt = steps_per_interval(t_end / n_saves, dt_max)
+    sim = Simulator(cfg, st.n)
+    t0 = time.perf_counter()
+    res = sim.simulate(st, prm, dt=dt, steps_per_save=nsp, n_saves=n_saves, v_bound=3 * UBAR)
+    wall = time.perf_counter() - t0
+    f = res.fields
+    ec, ep = [], []
+    for k in range(len(res.t)):
+        y, u = f["y"][k], f["vx"][k]
+        ref = np.asarray(series(y, res.t[k], E, beta))
+        c = np.abs(y - L / 2) < 0.6 * dx
+        ec.append(float(np.abs(u[c].mean() - ref[c].mean()) / UBAR))
+        ep.append(float(np.max(np.abs(u - ref)) / UBAR))
+    return {
+        "L_over_dx": nres,
+        "n_fluid": cfg.n_fluid,
+        "dt": dt,
+        "active_limit": active,
+        "steps": nsp * n_saves,
+        "wall_s": wall,
+        "compile_s": res.timing["compile"],
+        "t_over_lam_ref": (res.t / LAM_REF).tolist(),
+        "centre_err": ec,
+        "profile_err": ep,
+        "centre_err_max": max(ec),
+        "profile_err_max": max(ep),
+        "centre_u_over_ubar": [
+            float(f["vx"][k][np.abs(f["y"][k] - L / 2) < 0.6 * dx].mean() / UBAR)
+            for k in range(len(res.t))
+        ],
+    }
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--res", default="10,20,40,80")
+    ap.add_argument("--newtonian-res", default="10,20,40")
+    ap.add_argument("--out", default="benchmarks/results/channel_convergence")
+    a = ap.parse_args()
+    res_ob = [int(v) for v in a.res.split(",")]
+    res_n = [int(v) for v in a.newtonian_res.split(",")]
+    doc = {
+        "command": "python " + " ".join(sys.argv),
+        "machine": platform.processor() or platform.machine(),
+        "setup": dict(L=L, rho=RHO, eta0=ETA0, F=F, c=C, ubar=UBAR, t_end=10 * LAM_REF),
+        "cases": {},
+    }
+    for name, case in CASES.items():
+        ress = res_n if name == "newtonian" else res_ob
+        rows = [run(n, **case) for n in ress]
+        for r in rows:
+            print(name, r["L_over_dx"], f"centre {r['centre_err_max']:.4f}",
+                  f"profile {r['profile_err_max']:.4f}", f"{r['wall_s']:.1f} s", flush=True)  # fmt: skip
+        order = {}
+        for key in ("centre_err_max", "profile_err_max"):
+            order[key] = [
+                math.log(rows[i][key] / rows[i + 1][key]) / math.log(ress[i + 1] / ress[i])
+                for i in range(len(rows) - 1)
+            ]
+        doc["cases"][name] = {"params": case, "runs": rows, "observed_order": order}
+        print(name, "order", order, flush=True)
+        with open(a.out + ".json", "w") as fh:
+            json.dump(doc, fh, indent=1)
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(2, 3, figsize=(14, 7))
+    for j, (name, c) in enumerate(doc["cases"].items()):
+        for r in c["runs"]:
+            t = np.array(r["t_over_lam_ref"])
+            ax[0, j].plot(t, r["centre_u_over_ubar"], label=f"L/dx = {r['L_over_dx']}")
+            ax[1, j].semilogy(
+                t[1:], np.maximum(r["centre_err"][1:], 1e-6), label=f"L/dx = {r['L_over_dx']}"
+            )
+        tt = np.linspace(0, 10 * LAM_REF, 400)
+        ax[0, j].plot(
+            tt / LAM_REF,
+            [series(L / 2, s, **c["params"]) / UBAR for s in tt],
+            "k--",
+            label="series",
+        )
+        ax[0, j].set_title(name)
+        ax[0, j].set_ylabel("u_c / u_bar")
+        ax[1, j].axhline(0.02, color="0.5", ls=":", label="2 %")
+        ax[1, j].set_ylabel("|u_c - series| / u_bar")
+        ax[1, j].set_xlabel("t / lambda (E = 0.25)")
+        ax[0, j].legend(fontsize=8)
+        ax[1, j].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(a.out + ".png", dpi=100)
+    print("wrote", a.out + ".json")
+
+
+if __name__ == "__main__":
+    main()
