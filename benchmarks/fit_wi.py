@@ -67,6 +67,9 @@ def main():
     ap.add_argument("--fine-dx", type=float, default=4e-4)
     ap.add_argument("--start", type=float, default=0.3)
     ap.add_argument("--out", default="benchmarks/results/fit_wi.json")
+    ap.add_argument(
+        "--honest", default="fine_noise1pc,fine", help="which finer-dx fits, in this order"
+    )
     a = ap.parse_args()
     outdir = os.path.dirname(a.out) or "."
     base = dict(re=0.2, wi=1.0, beta=0.1, t_end=a.t_end, precision="float64", solver=dict(WALL))
@@ -85,6 +88,7 @@ def main():
     log("twin observation made", f"{time.perf_counter() - t0:.0f} s")
     _, res, doc["twin"] = run_fit(opts, twin_obs, a.start, "twin", outdir)
     doc["twin"]["error_rel"] = abs(res.params["wi"] - 1.0)
+    dump(doc, a.out)
 
     # 2. grid search with the same number of simulations
     n = res.n_simulations
@@ -102,6 +106,7 @@ def main():
         "wall_s": time.perf_counter() - t0,
     }
     log("grid", best, doc["grid_search"]["wall_s"])
+    dump(doc, a.out)
 
     # 3. observations from a finer resolution (host diagnostics), with and without 1 % noise
     t0 = time.perf_counter()
@@ -116,14 +121,18 @@ def main():
         "height": fine.height.tolist(),
     }
     log("fine run", fine.summary, doc["fine_run"]["wall_s"])
-    for tag, o in (("fine", fine_obs), ("fine_noise1pc", fine_obs.with_noise(0.01, seed=0))):
-        _, res, doc[tag] = run_fit(opts, o, a.start, tag, outdir)
+    dump(doc, a.out)
+    honest = {"fine": fine_obs, "fine_noise1pc": fine_obs.with_noise(0.01, seed=0)}
+    for tag in [t for t in a.honest.split(",") if t]:
+        _, res, doc[tag] = run_fit(opts, honest[tag], a.start, tag, outdir)
         doc[tag]["bias_rel"] = res.params["wi"] - 1.0
-        with open(a.out, "w") as fh:
-            json.dump(doc, fh, indent=1, default=float)
-    with open(a.out, "w") as fh:
-        json.dump(doc, fh, indent=1, default=float)
+        dump(doc, a.out)
     log("wrote", a.out)
+
+
+def dump(doc, path):
+    with open(path, "w") as fh:
+        json.dump(doc, fh, indent=1, default=float)
 
 
 if __name__ == "__main__":

@@ -165,6 +165,7 @@ def _float_list(text: str) -> list[float]:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The `vesph` argument parser with its subcommands run, sweep, fit, plot, animate."""
     d = _options_defaults()
     parser = _Parser(
         prog="vesph",
@@ -456,6 +457,7 @@ class ProgressBar:
 
 
 def format_summary(res, out: str, png: str | None) -> str:
+    """The console summary of a finished run (diagnostics against the literature, timing)."""
     from .plotting import LITERATURE, is_validation_case
 
     s = res.summary
@@ -527,6 +529,7 @@ def _apply_config(parser, argv: list[str], path: str, sub=None):
 
 
 def cmd_run(args, argv: list[str]) -> int:
+    """`vesph run`: one drop impact to an HDF5 file (+ PNG, XDMF); returns the exit status."""
     if args.resume is not None:
         return cmd_resume(args, argv)
     opts, out, png = options_from_args(args)  # raises UsageError before any jax import
@@ -626,6 +629,7 @@ def sweep_from_args(args):
 
 
 def cmd_sweep(args, argv: list[str]) -> int:
+    """`vesph sweep`: the batch to one HDF5 file and a PNG; returns the exit status."""
     opts, points, out, png = sweep_from_args(args)  # before any jax import
 
     from .integrator import SimulationError
@@ -701,6 +705,7 @@ def fit_from_args(args):
 
 
 def cmd_fit(args, argv: list[str]) -> int:
+    """`vesph fit`: fit Wi (and β) to an observation; 0 if converged, 1 if not, 2 on bad input."""
     opts, params, init, out, png = fit_from_args(args)  # before any jax import
     from .fit import FitProblem, fit, plot_fit, read_observation, write_fit
 

@@ -114,6 +114,7 @@ def _fresh_monitor(dtype, err, err_step, warn) -> Monitor:
 
 
 def initial_monitor(dtype) -> Monitor:
+    """A monitor with no step seen yet (extremes at their neutral values, no error bits)."""
     return _fresh_monitor(
         dtype, jnp.zeros((), jnp.int32), jnp.full((), -1, jnp.int32), jnp.zeros((), jnp.int32)
     )
