@@ -65,7 +65,8 @@ def missing() -> list[str]:
         if not (mod.__doc__ or "").strip():
             out.append(m)
         for name, obj in _public(mod):
-            if not (inspect.getdoc(obj) or "").strip():
+            doc = (inspect.getdoc(obj) or "").strip()
+            if not doc or doc.startswith(f"{name}("):  # none, or the dataclass/NamedTuple default
                 out.append(f"{m}.{name}")
     return out
 

@@ -171,6 +171,9 @@ DROP_SOLVER_DEFAULTS = {
 
 @dataclasses.dataclass
 class DropResult:
+    """A finished drop-impact run: options, scene, series d(T), h(T) (units of spec §6), the
+    diagnostics summary, particle fields [n_save, n_fluid], monitors, Δt report and timing."""
+
     options: RunOptions
     scene: DropImpact
     T: np.ndarray  # save times in units of d₀/V

@@ -203,6 +203,8 @@ def smooth_spread_height(x, y, *, d0: float, dx: float, tau: float, y_wall: floa
 
 @dataclasses.dataclass
 class Evaluation:
+    """The loss (and its gradient in θ) at one parameter point, with the model's curves."""
+
     loss: float
     grad: np.ndarray  # [P] dL/dθ (θ = ln Wi, logit β)
     params: dict
@@ -500,6 +502,8 @@ class FitError(RuntimeError):
 
 @dataclasses.dataclass
 class FitResult:
+    """Outcome of `fit`: fitted values, convergence and its reason, the history, the curves."""
+
     params: dict  # fitted values
     start: dict
     converged: bool

@@ -121,6 +121,10 @@ def initial_monitor(dtype) -> Monitor:
 
 
 class Rates(NamedTuple):
+    """The pair-pass outputs of one evaluation: pass one (density, velocity gradient,
+    detection sums), the merged wall/fluid rates, and the surface normals (None without
+    free-surface detection)."""
+
     p1: eq.PassOne
     mg: eq.Merged
     nrm: eq.Normals | None

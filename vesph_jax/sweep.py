@@ -27,6 +27,9 @@ from .drop_run import DROP_SOLVER_DEFAULTS, RunOptions, _dtype, choose_dt, monit
 
 @dataclasses.dataclass
 class SweepResult:
+    """A finished sweep: per-member diagnostics and parameters, the series [member, time] on
+    the common T grid, the batch Δt and timing."""
+
     options: RunOptions  # the base options (re, wi, beta of the members below)
     members: dict  # re, wi, beta, h_max, spread_max, d_min, bounce, ... : arrays [B]
     T: np.ndarray  # [n_save] common save times (units d0/V)
