@@ -561,6 +561,7 @@ def fit(
     state = opt.init(theta)
     prev = None
     scale = 1.0
+    last_step = math.inf
     history: list = []
     converged, message = False, ""
     ev = None
@@ -604,11 +605,29 @@ def fit(
                 jnp.asarray(ev.loss * scale, problem.dtype),
                 jnp.asarray(scale, problem.dtype),
             )
-            problem.n_simulations += int(_linesearch_evals(state))
+            n_ls, decrease_error = _linesearch_info(state)
+            problem.n_simulations += n_ls
+            if decrease_error > 0 and last_step < 10 * xtol:
+                converged = True
+                message = (
+                    f"line search found no further decrease at iteration {it} after a step "
+                    f"of {last_step:.2g} < 10 xtol in ln-parameters"
+                )
+                break
+            if decrease_error > 0:
+                message = (
+                    f"line search failed at iteration {it} (Wi = {ev.params.get('wi')}): no step "
+                    "along the gradient lowers the loss, so the gradient is not a descent "
+                    "direction here; past some horizon the tangent of the rollout grows "
+                    "chaotically (benchmarks/results/README.md). Shorten the observed window "
+                    "(--t-end) or use grid_search"
+                )
+                break
         else:
             updates, state = opt.update(gs, state, theta)
         new = jnp.clip(optax.apply_updates(theta, updates), lo, hi)
         step = float(jnp.max(jnp.abs(new - theta)))
+        last_step = step
         theta = new
         if step < xtol:
             converged = True
@@ -680,14 +699,15 @@ def _lbfgs_update(problem: FitProblem, opt):
     return problem._fns["lbfgs"]
 
 
-def _linesearch_evals(state) -> int:
-    """Forward runs the last backtracking line search made (0 if not found in the state)."""
+def _linesearch_info(state) -> tuple[int, float]:
+    """(forward runs, Armijo decrease error) of the last backtracking line search; a positive
+    error means it found no step with sufficient decrease."""
     import optax
 
     ls = optax.tree.get(state, "info", None)
     if ls is not None and hasattr(ls, "num_linesearch_steps"):
-        return int(ls.num_linesearch_steps)
-    return 0
+        return int(ls.num_linesearch_steps), float(ls.decrease_error)
+    return 0, 0.0
 
 
 def grid_search(problem: FitProblem, name: str, values: Sequence[float]) -> list[dict]:
