@@ -178,3 +178,20 @@ def test_cli_fit_csv_end_to_end(tmp_path, capsys):
     assert float(last.split("=")[1]) == pytest.approx(doc["fitted"]["wi"], rel=1e-5)
     assert len(doc["history"]) == 2 and doc["observation"]["height"][:2] == [None, None]
     assert (tmp_path / "f.png").stat().st_size > 0
+
+
+def test_wrong_gradient_stops_the_fit_with_the_reason(twin, monkeypatch):
+    """A gradient that points uphill (as past the chaotic horizon) makes the line search fail;
+    the fit must stop, not converged, and say so, instead of creeping along."""
+    prob, _ = twin
+    real = prob.evaluate
+
+    def uphill(values, with_grad=True):
+        ev = real(values, with_grad=with_grad)
+        ev.grad = -ev.grad
+        return ev
+
+    monkeypatch.setattr(prob, "evaluate", uphill)
+    res = fit(prob, {"wi": 0.5}, max_iter=5)
+    assert not res.converged
+    assert "line search failed at iteration 0" in res.message
