@@ -103,14 +103,17 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--res", default="10,20,40,80")
     ap.add_argument("--newtonian-res", default="10,20,40")
+    ap.add_argument("--c", type=float, default=C, help="sound speed [m/s] (default: 1)")
     ap.add_argument("--out", default="benchmarks/results/channel_convergence")
     a = ap.parse_args()
+    global C
+    C = a.c
     res_ob = [int(v) for v in a.res.split(",")]
     res_n = [int(v) for v in a.newtonian_res.split(",")]
     doc = {
         "command": "python " + " ".join(sys.argv),
         "machine": platform.processor() or platform.machine(),
-        "setup": dict(L=L, rho=RHO, eta0=ETA0, F=F, c=C, ubar=UBAR, t_end=10 * LAM_REF),
+        "setup": dict(L=L, rho=RHO, eta0=ETA0, F=F, c=a.c, ubar=UBAR, t_end=10 * LAM_REF),
         "cases": {},
     }
     for name, case in CASES.items():

@@ -70,6 +70,12 @@ def main():
     ap.add_argument(
         "--honest", default="fine_noise1pc,fine", help="which finer-dx fits, in this order"
     )
+    ap.add_argument(
+        "--reuse",
+        default=None,
+        help="a previous output JSON: keep its twin, grid and fine-run results, redo the fits "
+        "to the fine run only",
+    )
     a = ap.parse_args()
     outdir = os.path.dirname(a.out) or "."
     base = dict(re=0.2, wi=1.0, beta=0.1, t_end=a.t_end, precision="float64", solver=dict(WALL))
@@ -79,6 +85,17 @@ def main():
         "machine": platform.processor() or platform.machine(),
         "case": dict(base, dx=8e-4, wi_true=1.0, start=a.start),
     }
+
+    if a.reuse:
+        prev = json.load(open(a.reuse))
+        doc.update({k: prev[k] for k in ("twin", "grid_search", "fine_run")})
+        doc["reused_from"] = a.reuse
+        fr = prev["fine_run"]
+        fine_obs = Observation(
+            fr["T"], np.array(fr["spread"]) + fr["dx"] / 0.02, fr["height"], "fine run (reused)"
+        )
+        honest_fits(doc, a, opts, fine_obs, outdir)
+        return
 
     # 1. identical twin
     prob = FitProblem(opts, Observation([a.t_end], [1.0], [0.0]))
@@ -111,7 +128,7 @@ def main():
     # 3. observations from a finer resolution (host diagnostics), with and without 1 % noise
     t0 = time.perf_counter()
     fine = run_drop(RunOptions(dx=a.fine_dx, **base))
-    fine_obs = Observation(fine.T, fine.spread, fine.height, f"run_drop at dx = {a.fine_dx}")
+    fine_obs = Observation.from_run(fine)
     doc["fine_run"] = {
         "dx": a.fine_dx,
         "wall_s": time.perf_counter() - t0,
@@ -122,6 +139,10 @@ def main():
     }
     log("fine run", fine.summary, doc["fine_run"]["wall_s"])
     dump(doc, a.out)
+    honest_fits(doc, a, opts, fine_obs, outdir)
+
+
+def honest_fits(doc, a, opts, fine_obs, outdir):
     honest = {"fine": fine_obs, "fine_noise1pc": fine_obs.with_noise(0.01, seed=0)}
     for tag in [t for t in a.honest.split(",") if t]:
         _, res, doc[tag] = run_fit(opts, honest[tag], a.start, tag, outdir)

@@ -21,6 +21,14 @@ everywhere; its bias against the exact max is at most τ ln k for k particles ti
 extreme (a few 0.01 Δx), and the cluster search is left out (no fragments break off in the
 low-Re bouncing cases this is made for). The height keeps the clip at 0 of spec §6.
 
+**Widths.** The spread of spec §6 is (max x − min x)/d₀ over particle centres, so it depends on
+the resolution: a drop at rest measures 1 − O(Δx/d₀). The loss compares edge-to-edge widths
+instead: the model's spread + Δx/d₀, and an observation read from a run file (or made by
+`Observation.from_run`) gets its own + Δx/d₀; a CSV is taken to hold edge-to-edge widths already
+(a measured width). Without this, fitting a coarse model to a finer run's curve is biased by the
+constant offset (Δx_model − Δx_obs)/d₀ (measured: +17 % in Wi at 8e-4 against 4e-4).
+The height of spec §6 already subtracts Δx/2 and needs no correction.
+
 **Parametrisation.** The optimiser works on θ = ln Wi (and logit β), clipped to the bounds, so
 Wi stays positive and β inside (0, 1).
 
@@ -97,6 +105,13 @@ class Observation:
         if not (np.isfinite(self.spread).any() or np.isfinite(self.height).any()):
             raise ValueError("observation: no observed spread or height value")
 
+    @classmethod
+    def from_run(cls, res) -> Observation:
+        """The observation of a `run_drop` result, its spread turned into the edge-to-edge
+        width d + Δx/d₀ (module docstring, "Widths")."""
+        sc = res.scene
+        return cls(res.T, res.spread + sc.dx / sc.d0, res.height, f"run at dx = {sc.dx:g} m")
+
     def with_noise(self, rel: float, seed: int = 0) -> Observation:
         """A copy with Gaussian noise of `rel` × each value's magnitude (observed points only)."""
         rng = np.random.default_rng(seed)
@@ -138,9 +153,10 @@ def read_observation(path: str) -> Observation:
                 raise ValueError(f"{path}: no /series/T, /series/spread, /series/height")
             s = f["series"]
             T, d, h = s["T"][()], s["spread"][()], s["height"][()]
+            dx, d0 = float(f.attrs.get("dx", 0.0)), float(f.attrs.get("d0", 1.0))
         if np.ndim(d) != 1:
             raise ValueError(f"{path}: a sweep file holds several curves; fit one run's file")
-        return Observation(T, d, h, path)
+        return Observation(T, d + dx / d0, h, f"{path} (spread + dx/d0 = {dx / d0:g})")
     with open(path, newline="") as fh:
         rows = list(csv.reader(fh))
     if not rows:
@@ -393,7 +409,7 @@ class FitProblem:
         d, h = smooth_spread_height(
             x, y, d0=self.scene.d0, dx=self.scene.dx, tau=self.tau_factor * self.scene.dx
         )
-        return d, h, jnp.max(mons.err)
+        return d + self.scene.dx / self.scene.d0, h, jnp.max(mons.err)
 
     def _loss_from_series(self, d, h):
         import jax.numpy as jnp
