@@ -213,7 +213,8 @@ def build_parser() -> argparse.ArgumentParser:
         description=(
             "Fit the Weissenberg number (and optionally beta) of the drop-impact scene to an\n"
             "observed spreading width d(T) and/or bounce height h(T): an HDF5 run file, or a\n"
-            "CSV with the header T,spread,height (units of d0 and d0/V, blank: not observed).\n"
+            "CSV with the header T,spread,height (units of d0 and d0/V, spread as an edge-to-\n"
+            "edge width, blank: not observed; a run file's spread gets + dx/d0 to match).\n"
             "optax L-BFGS with a backtracking line search on ln Wi (logit beta), gradients by\n"
             "forward-mode jax.jvp through the whole rollout. Points with T > --t-end are left\n"
             "out. Writes OUT (JSON: fitted values, loss history, curves) and a PNG; prints\n"

@@ -139,8 +139,9 @@ def _csv_value(text: str, path: str, line: int, name: str) -> float:
 
 
 def read_observation(path: str) -> Observation:
-    """An observation from a run's HDF5 file (`/series/T`, `spread`, `height`) or a CSV file
-    with the header `T,spread,height` (blank cells: not observed)."""
+    """An observation from a run's HDF5 file (`/series/T`, `spread`, `height`; the spread turned
+    into the edge-to-edge width + Δx/d₀) or a CSV file with the header `T,spread,height` (spread
+    taken as an edge-to-edge width; blank cells: not observed)."""
     import os
 
     if not os.path.exists(path):
