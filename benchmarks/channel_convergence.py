@@ -56,14 +56,14 @@ def series(y, t, E, beta):
     return waters_king(y, t, F=F, L=L, nu0=NU, lam=E * RHO * L * L / ETA0, beta=beta)
 
 
-def run(nres, E, beta, n_saves=100):
+def run(nres, E, beta, n_saves=100, c=C):
     dx = L / nres
     lam = E * RHO * L * L / ETA0
-    lay = PeriodicLayer(dx=dx, width=L / 2, depth=L, c=C, eta=ETA0, top_wall=True, g=0.0)
+    lay = PeriodicLayer(dx=dx, width=L / 2, depth=L, c=c, eta=ETA0, top_wall=True, g=0.0)
     cfg, st = lay.build(jnp.float64)
     prm = lay.params(jnp.float64, lam=lam, beta=beta, gx=F, gy=0.0)
     dt_max, active, _ = stable_dt(
-        h=cfg.h, rho0=RHO, c=C, eta0=ETA0, beta=beta, lam=lam, g=0.0, v_bound=3 * UBAR
+        h=cfg.h, rho0=RHO, c=c, eta0=ETA0, beta=beta, lam=lam, g=0.0, v_bound=3 * UBAR
     )
     t_end = 10 * LAM_REF
     nsp, dt = steps_per_interval(t_end / n_saves, dt_max)
@@ -106,8 +106,6 @@ def main():
     ap.add_argument("--c", type=float, default=C, help="sound speed [m/s] (default: 1)")
     ap.add_argument("--out", default="benchmarks/results/channel_convergence")
     a = ap.parse_args()
-    global C
-    C = a.c
     res_ob = [int(v) for v in a.res.split(",")]
     res_n = [int(v) for v in a.newtonian_res.split(",")]
     doc = {
@@ -118,7 +116,7 @@ def main():
     }
     for name, case in CASES.items():
         ress = res_n if name == "newtonian" else res_ob
-        rows = [run(n, **case) for n in ress]
+        rows = [run(n, **case, c=a.c) for n in ress]
         for r in rows:
             print(name, r["L_over_dx"], f"centre {r['centre_err_max']:.4f}",
                   f"profile {r['profile_err_max']:.4f}", f"{r['wall_s']:.1f} s", flush=True)  # fmt: skip

@@ -92,7 +92,10 @@ def main():
         doc["reused_from"] = a.reuse
         fr = prev["fine_run"]
         fine_obs = Observation(
-            fr["T"], np.array(fr["spread"]) + fr["dx"] / 0.02, fr["height"], "fine run (reused)"
+            fr["T"],
+            np.array(fr["spread"]) + fr["dx"] / opts.drop().d0,
+            fr["height"],
+            "fine run (reused)",
         )
         honest_fits(doc, a, opts, fine_obs, outdir)
         return

@@ -16,6 +16,7 @@ function (`memory_analysis()`), and run times (median of 2, compile apart).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import platform
@@ -123,10 +124,8 @@ def main():
             modes = ["forward", "reverse"] + (["reverse-nested"] if H in nested else [])
             if not shifting:
                 modes = ["forward"]
-            o = dict(opts.__dict__)
-            o["t_end"] = H
             r = study(
-                RunOptions(**o),
+                dataclasses.replace(opts, t_end=H),
                 twin,
                 H,
                 a.wi,

@@ -230,6 +230,16 @@ class Evaluation:
     wall: float
 
 
+def _to_theta(name: str, v: float) -> float:
+    """The optimiser's coordinate of one parameter: ln Wi, logit β."""
+    return math.log(v) if name == "wi" else math.log(v / (1 - v))
+
+
+def _from_theta(name: str, t, xp):
+    """Inverse of `_to_theta` with the array module `xp` (numpy or jax.numpy)."""
+    return xp.exp(t) if name == "wi" else 1 / (1 + xp.exp(-t))
+
+
 class FitProblem:
     """The compiled loss of one observation for one scene (see the module docstring).
 
@@ -325,7 +335,7 @@ class FitProblem:
             lo, hi = self.bounds[k]
             if not lo <= v <= hi:
                 raise ValueError(f"{k} = {v} lies outside the fit bounds [{lo}, {hi}]")
-            out.append(math.log(v) if k == "wi" else math.log(v / (1 - v)))
+            out.append(_to_theta(k, v))
         return np.array(out)
 
     def values(self, theta) -> dict:
@@ -333,20 +343,12 @@ class FitProblem:
         out = {}
         for k, t in zip(self.params, np.asarray(theta, np.float64), strict=True):
             lo, hi = self.bounds[k]
-            v = math.exp(t) if k == "wi" else 1 / (1 + math.exp(-t))
-            out[k] = min(max(v, lo), hi)
+            out[k] = min(max(float(_from_theta(k, t, np)), lo), hi)
         return out
 
     def _theta_bounds(self):
-        lo, hi = [], []
-        for k in self.params:
-            a, b = self.bounds[k]
-            if k == "wi":
-                lo.append(math.log(a))
-                hi.append(math.log(b))
-            else:
-                lo.append(math.log(a / (1 - a)))
-                hi.append(math.log(b / (1 - b)))
+        lo = [_to_theta(k, self.bounds[k][0]) for k in self.params]
+        hi = [_to_theta(k, self.bounds[k][1]) for k in self.params]
         return np.array(lo), np.array(hi)
 
     # ------------------------------------------------------------------------------------
@@ -368,15 +370,8 @@ class FitProblem:
         return self.capacity
 
     def _set_capacity(self, capacity: int):
-        # jax-md adds extra_capacity × N pairs to a sparse list's capacity
-        extra = 0
-        while True:
-            nbrs = self.sim.allocate(self.st, extra_capacity=extra)
-            if nbrs.max_occupancy >= capacity:
-                break
-            extra += max(1, math.ceil((capacity - nbrs.max_occupancy) / self.st.n))
-        self.nbrs = nbrs
-        self.capacity = int(nbrs.max_occupancy)
+        self.nbrs, _ = self.sim.allocate_at_least(self.st, capacity)
+        self.capacity = int(self.nbrs.max_occupancy)
         self._fns = {}
 
     def _model(self, theta):
@@ -389,7 +384,7 @@ class FitProblem:
         lo, hi = self._theta_bounds()
         theta = jnp.clip(theta, jnp.asarray(lo, theta.dtype), jnp.asarray(hi, theta.dtype))
         for k, t in zip(self.params, theta, strict=True):
-            values[k] = jnp.exp(t) if k == "wi" else 1 / (1 + jnp.exp(-t))
+            values[k] = _from_theta(k, t, jnp)
         prm = self.scene.params(self.dtype, **values)
         st0 = integrator.initialise(self.st, self.nbrs, prm, self.cfg)
         ckpt = {"forward": True, "reverse": True, "reverse-nested": "nested"}[self.gradient]
@@ -430,18 +425,25 @@ class FitProblem:
         d, h, err = self._model(theta)
         return self._loss_from_series(d, h), (d, h, err)
 
-    def loss_fn(self) -> Callable:
-        """Jitted θ → loss (forward run only; +inf where the run failed)."""
-        if "loss" not in self._fns:
+    def forward_fn(self) -> Callable:
+        """Jitted θ → (loss, (d, h, err)): one forward rollout."""
+        if "fwd" not in self._fns:
             import jax
-            import jax.numpy as jnp
 
-            def f(theta):
-                loss, (_, _, err) = self._loss_aux(theta)
-                return jnp.where(err == 0, loss, jnp.inf)
+            self._fns["fwd"] = jax.jit(self._loss_aux)
+        return self._fns["fwd"]
 
-            self._fns["loss"] = jax.jit(f)
-        return self._fns["loss"]
+    def loss_fn(self) -> Callable:
+        """θ → loss of `forward_fn` (+inf where the run failed), for the line search."""
+        import jax.numpy as jnp
+
+        fwd = self.forward_fn()
+
+        def f(theta):
+            loss, (_, _, err) = fwd(theta)
+            return jnp.where(err == 0, loss, jnp.inf)
+
+        return f
 
     def value_and_grad_fn(self) -> Callable:
         """Jitted θ → (loss, dL/dθ, (d, h, err)) with the configured gradient mode."""
@@ -485,9 +487,7 @@ class FitProblem:
             if with_grad:
                 loss, g, (d, h, err) = jax.block_until_ready(self.value_and_grad_fn()(theta))
             else:
-                if "fwd" not in self._fns:
-                    self._fns["fwd"] = jax.jit(self._loss_aux)
-                loss, (d, h, err) = jax.block_until_ready(self._fns["fwd"](theta))
+                loss, (d, h, err) = jax.block_until_ready(self.forward_fn()(theta))
                 g = jnp.full(len(self.params), jnp.nan)
             self.n_simulations += 1
             err = int(err)

@@ -26,6 +26,7 @@ box. `simulate` checks after every chunk, reallocates and redoes the chunk on ov
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from collections.abc import Callable
 from typing import NamedTuple
@@ -503,6 +504,15 @@ class Simulator:
             list_positions(st.x, st.y, self.cfg), extra_capacity=extra_capacity
         )
 
+    def allocate_at_least(self, st: ParticleState, capacity: int, extra: int = 0):
+        """A list from `st` holding at least `capacity` pairs: (list, the extra_capacity used).
+        jax-md adds extra_capacity × N pairs to a sparse list's capacity."""
+        while True:
+            nbrs = self.allocate(st, extra_capacity=extra)
+            if nbrs.max_occupancy >= capacity:
+                return nbrs, extra
+            extra += max(1, math.ceil((capacity - nbrs.max_occupancy) / self.n))
+
     def _key(self, nbrs):
         return (nbrs.max_occupancy, nbrs.cell_list_capacity)
 
@@ -668,13 +678,10 @@ class Simulator:
                         float(new_st.t),
                         f"(after {max_reallocations} reallocations)",
                     )
-                old = nbrs.max_occupancy
                 t0 = time.perf_counter()
-                while True:
-                    extra += max(1, int(np.ceil(0.5 * old / self.n)))
-                    nbrs = self.allocate(st, extra_capacity=extra)
-                    if nbrs.max_occupancy >= 1.5 * old:
-                        break
+                nbrs, extra = self.allocate_at_least(
+                    st, math.ceil(1.5 * nbrs.max_occupancy), extra + 1
+                )
                 fresh = True
                 timing["allocate"] += time.perf_counter() - t0
                 continue  # redo the chunk from its start state
