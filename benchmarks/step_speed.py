@@ -57,7 +57,7 @@ def _compile(fn, *args):
     return c, time.perf_counter() - t0
 
 
-def drop_case(dx, dtype, steps, warm_steps, repeats, parts=True, solver=None):
+def drop_case(dx, dtype, steps, warm_steps, repeats, parts=True, solver=None, fmt="dense"):
     from vesph_jax import equations as eq
     from vesph_jax import integrator as it
     from vesph_jax.drop_run import DROP_SOLVER_DEFAULTS, RunOptions, choose_dt
@@ -65,7 +65,8 @@ def drop_case(dx, dtype, steps, warm_steps, repeats, parts=True, solver=None):
     from vesph_jax.scenes.drop import DropImpact
 
     scene = DropImpact(dx=dx, height=0.5 + 1.0 * dx / 0.02)  # lowest particle just above wall
-    cfg, st0 = scene.build(dtype, **{**DROP_SOLVER_DEFAULTS, **(solver or {})})
+    solver = {"neighbour_format": fmt, **(solver or {})}
+    cfg, st0 = scene.build(dtype, **{**DROP_SOLVER_DEFAULTS, **solver})
     prm = scene.params(dtype)
     dt, info = choose_dt(RunOptions(dx=dx), scene, cfg.h)
     # impact speed as from the default height (the drop starts touching the wall)
@@ -95,11 +96,12 @@ def drop_case(dx, dtype, steps, warm_steps, repeats, parts=True, solver=None):
 
     result = {
         "case": "drop step",
+        "format": cfg.neighbour_format,
         "dx": dx,
         "dtype": jnp.dtype(dtype).name,
         "n_fluid": cfg.n_fluid,
         "n_wall": cfg.n_wall,
-        "neighbour_capacity": int(nbrs.idx.shape[1]),
+        "neighbour_capacity": int(nbrs.idx.shape[1]),  # pairs (sparse) or slots per row (dense)
         "steps": steps,
         "rebuilds_in_timed_steps": int(n_rebuild),
         "overflow": overflow,
@@ -126,11 +128,16 @@ def drop_case(dx, dtype, steps, warm_steps, repeats, parts=True, solver=None):
     shifted = pos + 0.3 * cfg.dx  # every particle moved > skin/2: forces a rebuild
     timed("neighbour rebuild", lambda b, p: b.update(p).idx, nbrs, shifted)
     timed("neighbour skin check", lambda b, p: b.update(p).idx, nbrs, pos)
-    pr = timed("pair geometry", lambda x, y, i: eq.pair_geometry(x, y, i, cfg), st.x, st.y, idx)
+    dense = cfg.neighbour_format == "dense"
+    geometry = eq.dense_pairs if dense else eq.pair_geometry
+    pr = timed("pair geometry", lambda x, y, i: geometry(x, y, i, cfg), st.x, st.y, idx)
 
     def wall_a(x, y, vx, vy, i):
-        win, ok = eq.wall_window(i, cfg, n, cfg.wall_pair_capacity)
-        wp = eq.pair_geometry(x, y, win, cfg)
+        if dense:
+            wp, _ = eq.dense_wall_pairs(x, y, i, cfg)
+        else:
+            win, ok = eq.wall_window(i, cfg, n, cfg.wall_pair_capacity)
+            wp = eq.pair_geometry(x, y, win, cfg)
         return wp, eq.wall_velocity(wp, vx, vy, cfg)
 
     wp, wv = timed("wall pass a (window + ghost velocity)", wall_a, st.x, st.y, st.vx, st.vy, idx)
@@ -222,8 +229,9 @@ def batch_case(drop_result, sizes, steps, repeats, mode="vmap"):
     return out
 
 
-def bare_case(n_target, dx, dtype, steps, repeats):
-    """Bare Newtonian WCSPH step (summation density; pressure + Morris viscosity), periodic box."""
+def bare_case(n_target, dx, dtype, steps, repeats, fmt="dense"):
+    """Bare Newtonian WCSPH step (summation density; pressure + Morris viscosity), periodic box,
+    on a jax-md list of format `fmt` ("dense": row sums; "ordered_sparse": two scatters)."""
     from jax_md import partition, space
 
     from vesph_jax.kernels import cubic_dw, cubic_w
@@ -244,16 +252,17 @@ def bare_case(n_target, dx, dtype, steps, repeats):
     box = jnp.asarray([L, L], dtype)
     disp, _ = space.periodic(box)
     fns = partition.neighbor_list(
-        disp, box, r_cutoff=rc, dr_threshold=0.5 * dx, format=partition.OrderedSparse
+        disp,
+        box,
+        r_cutoff=rc,
+        dr_threshold=0.5 * dx,
+        format=partition.Dense if fmt == "dense" else partition.OrderedSparse,
     )
     pos = jnp.asarray(np.stack([x0, y0], 1), dtype)
     nbrs = fns.allocate(pos)
     dt = jnp.asarray(0.25 * h / (c + 1.5), dtype)
 
-    def passes(x, y, vx, vy, idx):
-        i = jnp.minimum(idx[0], n - 1)
-        j = jnp.minimum(idx[1], n - 1)
-        ex = (idx[0] < n) & (idx[1] < n)
+    def geometry(x, y, i, j, ex):
         ddx = x[i] - x[j]
         ddy = y[i] - y[j]
         ddx = ddx - L * jnp.round(ddx / L)
@@ -263,17 +272,37 @@ def bare_case(n_target, dx, dtype, steps, repeats):
         r = jnp.sqrt(jnp.where(valid, r2, 1.0))
         w = jnp.where(valid, cubic_w(r, h), 0.0)
         dw = jnp.where(valid, cubic_dw(r, h), 0.0)
-        si = jnp.where(ex, idx[0], n)
-        sj = jnp.where(ex, idx[1], n)
-        rho = m * cubic_w(jnp.zeros((), dtype), h) + jnp.zeros((n,), dtype)
-        rho = rho.at[si].add(m * w, mode="drop").at[sj].add(m * w, mode="drop")
+        return ddx, ddy, r2, r, w, dw
+
+    def forces(i, j, ddx, ddy, r2, r, dw, rho, vx, vy):
         p = c * c * (rho - rho0)
         pr = p / (rho * rho)
-        f = dw / r
         visc = 2.0 * eta * dw * r / (rho[i] * rho[j] * (r2 + 0.01 * h * h))
-        a = -(pr[i] + pr[j]) * f
+        a = -(pr[i] + pr[j]) * dw / r
         fx = m * (a * ddx + visc * (vx[i] - vx[j]))
         fy = m * (a * ddy + visc * (vy[i] - vy[j]))
+        return fx, fy
+
+    w0 = m * cubic_w(jnp.zeros((), dtype), h)
+
+    def passes(x, y, vx, vy, idx):
+        if fmt == "dense":  # row sums over each particle's K neighbour slots
+            i = jnp.arange(n)[:, None]
+            j = jnp.minimum(idx, n - 1)
+            ddx, ddy, r2, r, w, dw = geometry(x, y, i, j, idx < n)
+            rho = w0 + jnp.sum(m * w, axis=1)
+            fx, fy = forces(i, j, ddx, ddy, r2, r, dw, rho, vx, vy)
+            return jnp.sum(fx, axis=1), jnp.sum(fy, axis=1)
+        # each pair once (i < j), scattered to both ends
+        i = jnp.minimum(idx[0], n - 1)
+        j = jnp.minimum(idx[1], n - 1)
+        ex = (idx[0] < n) & (idx[1] < n)
+        ddx, ddy, r2, r, w, dw = geometry(x, y, i, j, ex)
+        si = jnp.where(ex, idx[0], n)
+        sj = jnp.where(ex, idx[1], n)
+        rho = w0 + jnp.zeros((n,), dtype)
+        rho = rho.at[si].add(m * w, mode="drop").at[sj].add(m * w, mode="drop")
+        fx, fy = forces(i, j, ddx, ddy, r2, r, dw, rho, vx, vy)
         cols = jnp.stack([fx, fy], -1)
         acc = jnp.zeros((n, 2), dtype).at[si].add(cols, mode="drop").at[sj].add(-cols, mode="drop")
         return acc[:, 0], acc[:, 1]
@@ -304,6 +333,7 @@ def bare_case(n_target, dx, dtype, steps, repeats):
     t, out = _median_time(comp, args, repeats)
     return {
         "case": "bare two-pass Newtonian step (the limit)",
+        "format": fmt,
         "dx": dx,
         "dtype": jnp.dtype(dtype).name,
         "n": n,
@@ -327,6 +357,13 @@ def main(argv=None):
     ap.add_argument("--batch", type=int, nargs="*", default=[1, 2, 4, 8])
     ap.add_argument("--batch-modes", nargs="+", default=["vmap", "map"], choices=["vmap", "map"])
     ap.add_argument("--no-write", action="store_true")
+    ap.add_argument(
+        "--formats",
+        nargs="+",
+        default=["dense", "ordered_sparse"],
+        choices=["dense", "ordered_sparse"],
+        help="neighbour-list formats of the drop step and of the bare step (batches: first)",
+    )
     args = ap.parse_args(argv)
     if args.quick:
         args.steps, args.warm_steps, args.repeats = 50, 100, 2
@@ -336,26 +373,36 @@ def main(argv=None):
     for prec in args.precision:
         dtype = jnp.float64 if prec == "float64" else jnp.float32
         for dx in args.dx:
-            d = drop_case(dx, dtype, args.steps, args.warm_steps, args.repeats)
-            b = bare_case(d["n_fluid"], dx, dtype, args.steps, args.repeats)
-            d["ratio_to_limit"] = d["fluid_particle_steps_per_s"] / b["particle_steps_per_s"]
-            results += [d, b]
-            print(
-                f"{prec} dx={dx:g}: drop step {d['step_ms']:.2f} ms "
-                f"({d['fluid_particle_steps_per_s'] / 1e3:.0f} k fluid-particle-steps/s, "
-                f"N_f={d['n_fluid']}, N_w={d['n_wall']}, {d['rebuilds_in_timed_steps']} rebuilds"
-                f" in {d['steps']} steps, compile {d['compile_s']:.1f} s); bare step "
-                f"{b['step_ms']:.2f} ms ({b['particle_steps_per_s'] / 1e3:.0f} k particle-steps/s,"
-                f" N={b['n']}); ratio {d['ratio_to_limit']:.2f}",
-                flush=True,
-            )
-            for k, v in d["parts_ms"].items():
-                print(f"    {k:42s} {v:7.3f} ms", flush=True)
+            per_format = []
+            for fmt in args.formats:
+                d = drop_case(dx, dtype, args.steps, args.warm_steps, args.repeats, fmt=fmt)
+                b = bare_case(d["n_fluid"], dx, dtype, args.steps, args.repeats, fmt=fmt)
+                d["ratio_to_limit"] = d["fluid_particle_steps_per_s"] / b["particle_steps_per_s"]
+                results += [d, b]
+                per_format.append((d, b))
+                print(
+                    f"{prec} dx={dx:g} {fmt}: drop step {d['step_ms']:.2f} ms "
+                    f"({d['fluid_particle_steps_per_s'] / 1e3:.0f} k fluid-particle-steps/s, "
+                    f"N_f={d['n_fluid']}, N_w={d['n_wall']}, {d['rebuilds_in_timed_steps']} "
+                    f"rebuilds in {d['steps']} steps, compile {d['compile_s']:.1f} s); bare step "
+                    f"{b['step_ms']:.2f} ms ({b['particle_steps_per_s'] / 1e3:.0f} k "
+                    f"particle-steps/s, N={b['n']}); ratio {d['ratio_to_limit']:.2f}",
+                    flush=True,
+                )
+                for k, v in d["parts_ms"].items():
+                    print(f"    {k:42s} {v:7.3f} ms", flush=True)
+            best_bare = max(b["particle_steps_per_s"] for _, b in per_format)
+            for d, _ in per_format:
+                d["ratio_to_best_limit"] = d["fluid_particle_steps_per_s"] / best_bare
+                if d is not per_format[0][0]:
+                    d.pop("_state")
+            d = per_format[0][0]
             for mode in args.batch_modes if args.batch else []:
                 for bres in batch_case(d, args.batch, args.steps, args.repeats, mode):
                     results.append(bres)
                     print(
-                        f"    batch {bres['batch']} ({mode}): {bres['step_ms']:.2f} ms/step, "
+                        f"    batch {bres['batch']} ({mode}, {d['format']}): "
+                        f"{bres['step_ms']:.2f} ms/step, "
                         f"{bres['per_member_fluid_particle_steps_per_s'] / 1e3:.0f} k per member "
                         f"({bres['ratio_to_single']:.2f}x the single run, {bres['rebuilds']} "
                         f"rebuilds, compile {bres['compile_s']:.1f} s)",

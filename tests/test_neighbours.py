@@ -1,5 +1,6 @@
-"""The jax-md `OrderedSparse` neighbour list of `neighbours.neighbour_fns` against brute force,
-and the contiguity of the fluid–wall pairs that `equations.wall_window` relies on.
+"""The jax-md neighbour lists of `neighbours.neighbour_fns` against brute force: the
+`OrderedSparse` list and the contiguity of the fluid–wall pairs that `equations.wall_window`
+relies on, and the rows of the `Dense` list (the default) that `equations.dense_pairs` reads.
 
 Reference: the exact pair set is computed by brute force (all pairs, minimum image in x where
 periodic). The list is built for r_cut + skin (Verlet list with skin, Verlet 1967; jax-md's
@@ -24,7 +25,7 @@ DX = 1e-3
 NXF, NYF = 20, 10  # fluid block
 
 
-def perturbed_scene(periodic: bool, seed: int = 0):
+def perturbed_scene(periodic: bool, seed: int = 0, fmt: str = "ordered_sparse"):
     """Fluid block on 3 wall rows, fluid positions perturbed by up to ±0.2 Δx."""
     rng = np.random.default_rng(seed)
     xs = (np.arange(NXF) + 0.5) * DX
@@ -44,7 +45,13 @@ def perturbed_scene(periodic: bool, seed: int = 0):
     x = np.concatenate([fx, wx])
     y = np.concatenate([fy, wy])
     cfg = SolverConfig(
-        dx=DX, n_fluid=fx.size, n_wall=wx.size, box=box, origin=origin, periodic_x=periodic
+        dx=DX,
+        n_fluid=fx.size,
+        n_wall=wx.size,
+        box=box,
+        origin=origin,
+        periodic_x=periodic,
+        neighbour_format=fmt,
     )
     return cfg, x, y
 
@@ -223,3 +230,53 @@ def test_overflow_is_reported():
     y2[:nf] *= 0.5  # squash the block: more pairs than the capacity
     nb2 = nbrs.update(list_positions(jnp.asarray(x), jnp.asarray(y2), cfg))
     assert bool(did_overflow(nb2))
+
+
+@pytest.mark.parametrize("periodic", [False, True], ids=["bounded", "periodic_x"])
+def test_dense_rows_equal_brute_force(periodic):
+    """Each fluid row of the `Dense` list holds exactly the particles within r_cut + skin of it
+    (both directions of every brute-force pair), each wall row only its fluid neighbours, and
+    `dense_pairs`/`dense_wall_pairs` mark valid exactly the pairs within r_cut."""
+    cfg, x, y = perturbed_scene(periodic, seed=3, fmt="dense")
+    n = x.size
+    nf = cfg.n_fluid
+    nbrs = neighbour_fns(cfg, n).allocate(list_positions(jnp.asarray(x), jnp.asarray(y), cfg))
+    assert not bool(did_overflow(nbrs))
+    idx = np.asarray(nbrs.idx)
+    assert idx.shape[0] == n
+    ref = brute_pairs(x, y, cfg, cfg.r_cut + cfg.skin * cfg.dx)
+    rows = {p: set() for p in range(n)}
+    for a, b in ref:
+        rows[a].add(b)
+        rows[b].add(a)
+    for p in range(n):
+        got = idx[p][idx[p] < n].tolist()
+        assert len(got) == len(set(got)), f"row {p} has duplicates"
+        assert set(got) == rows[p], f"row {p}"
+        if p >= nf:
+            assert all(q < nf for q in got), f"wall row {p} holds a wall particle"
+            # compacted: the fluid neighbours fill the first slots (dense_wall_pairs reads those)
+            assert np.all(idx[p][: len(got)] < n), f"wall row {p} is not compacted"
+    near = brute_pairs(x, y, cfg, cfg.r_cut)
+    xs, ys = jnp.asarray(x), jnp.asarray(y)
+    pr = eq.dense_pairs(xs, ys, nbrs.idx, cfg)
+    vi, vj = np.nonzero(np.asarray(pr.valid))
+    got = {(int(a), int(np.asarray(pr.j)[a, k])) for a, k in zip(vi, vj, strict=True)}
+    want = {(a, b) for a, b in near} | {(b, a) for a, b in near if b < nf}
+    assert got == want
+    wp, ok = eq.dense_wall_pairs(xs, ys, nbrs.idx, cfg)
+    assert bool(ok)
+    wi, wk = np.nonzero(np.asarray(wp.valid))
+    got_w = {(int(np.asarray(wp.i)[a, k]), nf + int(a)) for a, k in zip(wi, wk, strict=True)}
+    assert got_w == {(a, b) for a, b in near if b >= nf}
+
+
+def test_dense_wall_rows_too_few_slots_detected():
+    """A wall row with more fluid neighbours than `wall_row_slots` is reported, not truncated."""
+    cfg, x, y = perturbed_scene(False, seed=3, fmt="dense")
+    small = dataclasses.replace(cfg, wall_pairs_per_particle=1.0)  # 8 slots < 15 neighbours
+    nbrs = neighbour_fns(small, x.size).allocate(
+        list_positions(jnp.asarray(x), jnp.asarray(y), small)
+    )
+    _, ok = eq.dense_wall_pairs(jnp.asarray(x), jnp.asarray(y), nbrs.idx, small)
+    assert not bool(ok)

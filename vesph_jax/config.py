@@ -7,12 +7,14 @@ particle count share one compilation whatever their `FluidParams`.
 from __future__ import annotations
 
 import dataclasses
+import math
 
 SHIFT_VELOCITY = ("absolute", "relative")
 WALL_STRESS = ("shepard", "zero")
 WALL_CONTINUITY = ("ghost", "wall")
 WALL_NORMAL_GHOST = ("mirror", "free", "unilateral")
 CONSTITUTIVE = ("tau", "log")
+NEIGHBOUR_FORMAT = ("dense", "ordered_sparse")
 #: Allowed values of the string-valued choices (checked here and, before any compute, by the CLI).
 CHOICE_VALUES = {
     "shift_velocity": SHIFT_VELOCITY,
@@ -20,6 +22,7 @@ CHOICE_VALUES = {
     "wall_continuity": WALL_CONTINUITY,
     "wall_normal_ghost": WALL_NORMAL_GHOST,
     "constitutive": CONSTITUTIVE,
+    "neighbour_format": NEIGHBOUR_FORMAT,
 }
 
 
@@ -78,10 +81,17 @@ class SolverConfig:
             spec §9) [choice].
         wall_slip: free-slip wall (tangential ghost velocity not reflected); the spec's wall is
             no-slip, this is a sensitivity option [choice].
+        neighbour_format: layout of the jax-md neighbour list and of the pair passes: "dense"
+            (jax-md `Dense`, (N, K): every pair sits in both particles' rows and each pass is
+            a set of row sums; computes each pair twice but needs no scatter, the faster one on
+            CPU, see `benchmarks/step_speed.py`) or "ordered_sparse" (jax-md `OrderedSparse`,
+            each pair once, summed with two scatters; the fluid–wall pairs are cut out by a
+            static window of `wall_pairs_per_particle`) [choice].
         n_wall: number of wall particles (they follow the fluid particles).
         wall_pairs_per_particle: static size of the fluid–wall pair window per wall particle
             (on an undisturbed lattice a top-layer wall particle has 10 fluid neighbours within 2h
-            and 15 within the list's 3.5 Δx; the window holds pairs within the list radius).
+            and 15 within the list's 3.5 Δx; the window holds pairs within the list radius); a
+            dense list reads `wall_row_slots` fluid neighbours per wall row.
     """
 
     dx: float
@@ -115,6 +125,7 @@ class SolverConfig:
     wall_normal_ghost: str = "mirror"
     wall_slip: bool = False
     constitutive: str = "tau"
+    neighbour_format: str = "dense"
 
     def __post_init__(self):
         for key, allowed in CHOICE_VALUES.items():
@@ -137,6 +148,12 @@ class SolverConfig:
     def wall_pair_capacity(self) -> int:
         """Size of the fluid–wall pair window (see `equations.wall_window`)."""
         return max(16, int(self.wall_pairs_per_particle * self.n_wall + 0.999))
+
+    @property
+    def wall_row_slots(self) -> int:
+        """Fluid-neighbour slots read per wall row of a dense list (`equations.dense_wall_pairs`):
+        1.6 × `wall_pairs_per_particle`, room for the compression of an impact."""
+        return max(8, math.ceil(1.6 * self.wall_pairs_per_particle))
 
     @property
     def area(self) -> float:

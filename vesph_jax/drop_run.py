@@ -57,6 +57,7 @@ SOLVER_CHOICES = {
     "wall_normal_ghost": str,
     "wall_slip": bool,
     "constitutive": str,
+    "neighbour_format": str,
 }
 #: Scene [choice] items settable with `--set KEY=VALUE` (DropImpact fields).
 SCENE_CHOICES = {

@@ -22,13 +22,19 @@ Evaluating the force with the *old* density (a single pass for continuity and mo
 leap-frog lag the pressure by a step, which is unconditionally unstable: a hydrostatic layer blew
 up within 0.02 s that way. Hence continuity before momentum.
 
-Pair convention: jax-md `OrderedSparse` lists hold each pair once with i < j. Fluid particles have
-the lower indices and wall–wall pairs are masked out of the list, so in every valid pair **i is a
-fluid particle** and j is fluid or wall. jax-md orders the compacted pairs by their larger index, so
-the fluid–wall pairs form one contiguous run that `wall_window` cuts out with a static size (its
-contiguity and size are checked every step). ∇_i W_ij = W'(r) (x_i − x_j)/r; ∇_j W_ji = −∇_i W_ij.
-Padding pairs (index N) and pairs beyond the support are masked with the double-`where` pattern so
-values and gradients stay finite.
+Pair layouts (`SolverConfig.neighbour_format`). **Dense** (the default): a jax-md `Dense` list
+holds each particle's neighbours in a row of K slots, so each pair appears in both rows.
+`dense_pairs` takes the fluid rows, with i the receiver (shape (N_f, 1)) and j the neighbour, fluid
+or wall (shape (N_f, K)). `dense_wall_pairs` takes the wall rows, with j the wall receiver and i a
+fluid neighbour. Every pair sum is then a row sum (`_reduce`), with no scatter. Each pair's terms
+are computed once from each end. **OrderedSparse**: each pair once with i < j. Fluid particles have
+the lower indices and wall–wall pairs are masked out of the list, so in every valid pair i is a
+fluid particle and j is fluid or wall. The sums are scattered to both ends. jax-md orders the
+compacted pairs by their larger index, so the fluid–wall pairs form one contiguous run, which
+`wall_window` cuts out with a static size (its contiguity and size are checked every step). Both
+layouts give the same rates to round-off (`tests/test_pair_layouts.py`).
+∇_i W_ij = W'(r) (x_i − x_j)/r; ∇_j W_ji = −∇_i W_ij. Padding entries (index N) and pairs beyond
+the support are masked with the double-`where` pattern, so values and gradients stay finite.
 """
 
 from __future__ import annotations
@@ -62,9 +68,41 @@ class Pairs(NamedTuple):
 
 
 def pair_geometry(x, y, idx, cfg: SolverConfig) -> Pairs:
-    """Pair displacements, kernel values and gradients from a jax-md (2, P) index array."""
+    """Pair displacements, kernel values and gradients from a jax-md `OrderedSparse` (2, P)
+    index array (each pair once, i < j)."""
+    return _geometry(x, y, idx[0], idx[1], cfg)
+
+
+def dense_pairs(x, y, idx, cfg: SolverConfig) -> Pairs:
+    """The fluid particles' rows of a jax-md `Dense` (N, K) list as directed pairs.
+
+    i is the fluid receiver, shape (N_f, 1) (broadcast against the K neighbour slots), j its
+    neighbour, fluid or wall, shape (N_f, K). Every pair appears in both particles' rows, so the
+    pair sums are row sums (`_reduce`) and no scatter is needed.
+    """
+    nf = cfg.n_fluid
+    rows = jnp.arange(nf, dtype=idx.dtype)[:, None]
+    return _geometry(x, y, rows, idx[:nf], cfg)
+
+
+def dense_wall_pairs(x, y, idx, cfg: SolverConfig):
+    """The wall particles' rows of a jax-md `Dense` (N, K) list as fluid–wall pairs: (pairs, ok).
+
+    Same convention as `wall_window`'s pairs (i fluid, j wall), laid out by wall receiver: i has
+    shape (N_w, K_w) and j (N_w, 1). Wall–wall entries are masked out of the list before jax-md
+    compacts each row, so a wall row holds its fluid neighbours in its first slots; only the
+    first K_w = `cfg.wall_row_slots` are read. `ok` is False when a wall row has more (the run
+    then stops with an error rather than drop pairs).
+    """
+    nf, n = cfg.n_fluid, x.shape[0]
+    kw = min(idx.shape[1], cfg.wall_row_slots)
+    rows = jnp.arange(nf, n, dtype=idx.dtype)[:, None]
+    ok = ~jnp.any(idx[nf:, kw:] < n)
+    return _geometry(x, y, idx[nf:, :kw], rows, cfg), ok
+
+
+def _geometry(x, y, raw_i, raw_j, cfg: SolverConfig) -> Pairs:
     n = x.shape[0]
-    raw_i, raw_j = idx[0], idx[1]
     exists = (raw_i < n) & (raw_j < n)
     i = jnp.minimum(raw_i, n - 1)
     j = jnp.minimum(raw_j, n - 1)
@@ -119,15 +157,33 @@ def wall_window(idx, cfg: SolverConfig, n: int, capacity: int):
     return win, ok
 
 
-def _scatter(n, si, sj, cols_i, cols_j):
-    """Σ over pairs of per-pair columns into per-particle rows: (N, q)."""
-    ci = jnp.stack(cols_i, axis=-1)
-    out = jnp.zeros((n, ci.shape[-1]), ci.dtype)
-    out = out.at[si].add(ci, mode="drop")
-    if cols_j is None:
+def _reduce(pr: Pairs, n, cols_i, cols_j):
+    """Σ over pairs of per-pair columns into per-particle rows, shape (N, q).
+
+    `cols_i` are the contributions to i, `cols_j` those to j (either may be None). For an
+    `OrderedSparse` list (1-D indices) both are scattered. For the rows of a `Dense` list
+    (`dense_pairs`, `dense_wall_pairs`) the receiver is the index with one column; its sums are
+    row sums, and the other side's contributions are dropped, because that pair is also in the
+    other particle's row (the pair terms are antisymmetric or symmetric, so that row computes
+    them itself). Rows of particles that are not receivers are 0.
+    """
+    if pr.i.ndim == 1:
+        out = None
+        for idx, cols in ((pr.si, cols_i), (pr.sj, cols_j)):
+            if cols is None:
+                continue
+            c = jnp.stack(cols, axis=-1)
+            out = jnp.zeros((n, c.shape[-1]), c.dtype) if out is None else out
+            out = out.at[idx].add(c, mode="drop")
         return out
-    cj = jnp.stack(cols_j, axis=-1)
-    return out.at[sj].add(cj, mode="drop")
+    receiver_i = pr.i.shape[-1] == 1
+    cols = cols_i if receiver_i else cols_j
+    shape = pr.w.shape
+    # one reduction per column: XLA fuses each column's arithmetic into its row sum
+    sums = jnp.stack([jnp.sum(jnp.broadcast_to(c, shape), axis=-1) for c in cols], axis=-1)
+    rows = sums.shape[0]
+    pad = ((0, n - rows), (0, 0)) if receiver_i else ((n - rows, 0), (0, 0))
+    return jnp.pad(sums, pad)
 
 
 def pressure(rho, prm: FluidParams):
@@ -163,7 +219,7 @@ def wall_velocity(wp: Pairs, vx, vy, cfg: SolverConfig) -> WallVelocity:
     cols = [wp.w, vx[wp.i] * wp.w, vy[wp.i] * wp.w]
     if cfg.wall_normal_ghost == "unilateral":
         cols.append(-wp.dy * wp.w)  # (y_w − y_f) W_wf: which side of the wall the fluid is on
-    s = _scatter(n, wp.sj, None, cols, None)
+    s = _reduce(wp, n, None, cols)
     wsum = s[:, 0]
     near = _near(wsum, cfg, vx.dtype, n)
     den = jnp.where(near, wsum, 1.0)
@@ -219,7 +275,7 @@ def wall_pressure(
     cols = [(p[i] + rho[i] * ghyd) * wp.w]
     if cfg.wall_stress == "shepard":
         cols += [txx[i] * wp.w, txy[i] * wp.w, tyy[i] * wp.w]
-    s = _scatter(n, wp.sj, None, cols, None)
+    s = _reduce(wp, n, None, cols)
     den = jnp.where(wv.near, wv.wsum, 1.0)
 
     def shep(col):
@@ -337,11 +393,12 @@ def pass_one(
     if anticlump:
         # Lind et al. (2012) eq. (11): the Monaghan (2000) term R (W_ij/W(Δx))ⁿ added to the
         # concentration gradient of the shift pushes close pairs apart (anti-clumping)
-        fn = (pr.w / cubic_w(jnp.asarray(cfg.dx, pr.w.dtype), cfg.h)) ** cfg.art_n
+        q = pr.w / cubic_w(jnp.asarray(cfg.dx, pr.w.dtype), cfg.h)
+        fn = q * q * q * q if cfg.art_n == 4.0 else q**cfg.art_n  # pow is exp(log): slow
         fac = cfg.shift_anticlump * fn
         cols_i += [vj * fac * gx, vj * fac * gy]
         cols_j += [-vi * fac * gx, -vi * fac * gy]
-    s = _scatter(n, pr.si, pr.sj, cols_i, cols_j)
+    s = _reduce(pr, n, cols_i, cols_j)
     big = jnp.asarray(jnp.finfo(vx.dtype).max, vx.dtype)
     min_pair = jnp.min(jnp.where(pr.valid & pr.fj, pr.r, big))
     if detection:
@@ -582,12 +639,25 @@ def pass_two(
         vv = pr.valid.astype(pr.w.dtype)
         cols_i += [occ_i, surface_prev[j] * vv]
         cols_j += [occ_j, surface_prev[i] * vv]
-    if need_gradients:
+    dense = pr.i.ndim == 2
+    if need_gradients and not dense:
         for a in (mg.rho, mg.txx, mg.txy, mg.tyy):
             d = a[j] - a[i]
             cols_i += [vj * d * gx, vj * d * gy]
             cols_j += [vi * d * gx, vi * d * gy]
-    s = _scatter(n, pr.si, pr.sj, cols_i, cols_j)
+    s = _reduce(pr, n, cols_i, cols_j)
+    if need_gradients and dense:
+        # one row gather of the four fields, (N_f, K, 4), and arithmetic over all four at once:
+        # on CPU this is ~2x cheaper than four separate gathers and eight columns
+        tab = jnp.stack([mg.rho, mg.txx, mg.txy, mg.tyy], axis=-1)
+        d = tab[j] - tab[i]
+        gsum = jnp.concatenate(
+            [jnp.sum(d * (vj * gx)[..., None], axis=1), jnp.sum(d * (vj * gy)[..., None], axis=1)],
+            axis=-1,
+        )  # (N_f, 8): d/dx of the four fields, then d/dy
+        gsum = jnp.pad(gsum, ((0, n - gsum.shape[0]), (0, 0)))
+        order = [0, 4, 1, 5, 2, 6, 3, 7]  # the column order of the sparse path: x, y per field
+        s = jnp.concatenate([s, gsum[:, order]], axis=-1)
     c = 2
     if nrm is not None:
         occ = s[:, 2] > 0
@@ -759,6 +829,8 @@ def elastic_energy_density(txx, txy, tyy, prm: FluidParams):
 __all__ = [
     "Pairs",
     "pair_geometry",
+    "dense_pairs",
+    "dense_wall_pairs",
     "pass_one",
     "wall_window",
     "wall_velocity",

@@ -54,8 +54,8 @@ ERROR_NAMES = {
     ERR_CONFORMATION: "loss of positive-definiteness of the conformation tensor (det A <= 0)",
     ERR_OVERFLOW: "neighbour-list overflow (pairs would be dropped)",
     ERR_LEFT_BOX: "a particle left the neighbour-search box",
-    ERR_WALL_WINDOW: "more fluid-wall pairs than the static wall-pair window holds "
-    "(raise SolverConfig.wall_pairs_per_particle)",
+    ERR_WALL_WINDOW: "more fluid-wall pairs than the static wall-pair window (sparse lists) or "
+    "wall-row slots (dense lists) hold (raise SolverConfig.wall_pairs_per_particle)",
 }
 
 
@@ -142,9 +142,13 @@ def evaluate(st: ParticleState, idx, prm: FluidParams, cfg: SolverConfig, dt) ->
     before the force is evaluated (see `equations` for the passes)."""
     n = st.x.shape[0]
     fluid = jnp.arange(n) < cfg.n_fluid
-    pr = eq.pair_geometry(st.x, st.y, idx, cfg)
-    win, ok = eq.wall_window(idx, cfg, n, cfg.wall_pair_capacity)
-    wp = eq.pair_geometry(st.x, st.y, win, cfg)
+    if cfg.neighbour_format == "dense":
+        pr = eq.dense_pairs(st.x, st.y, idx, cfg)
+        wp, ok = eq.dense_wall_pairs(st.x, st.y, idx, cfg)
+    else:
+        pr = eq.pair_geometry(st.x, st.y, idx, cfg)
+        win, ok = eq.wall_window(idx, cfg, n, cfg.wall_pair_capacity)
+        wp = eq.pair_geometry(st.x, st.y, win, cfg)
     wv = eq.wall_velocity(wp, st.vx, st.vy, cfg)
     detection = cfg.free_surface or cfg.shifting or cfg.gradient_correction
     p1 = eq.pass_one(pr, wv.vx, wv.vy, st.rho, prm, cfg, detection=detection)
@@ -505,13 +509,17 @@ class Simulator:
         )
 
     def allocate_at_least(self, st: ParticleState, capacity: int, extra: int = 0):
-        """A list from `st` holding at least `capacity` pairs: (list, the extra_capacity used).
-        jax-md adds extra_capacity × N pairs to a sparse list's capacity."""
+        """A list from `st` with `max_occupancy` ≥ `capacity`: (list, the extra_capacity used).
+
+        `max_occupancy` counts pairs in a sparse list and neighbours per particle in a dense
+        one; jax-md adds extra_capacity × N pairs to the first and extra_capacity slots per
+        row to the second."""
+        per_extra = self.n if self.cfg.neighbour_format == "ordered_sparse" else 1
         while True:
             nbrs = self.allocate(st, extra_capacity=extra)
             if nbrs.max_occupancy >= capacity:
                 return nbrs, extra
-            extra += max(1, math.ceil((capacity - nbrs.max_occupancy) / self.n))
+            extra += max(1, math.ceil((capacity - nbrs.max_occupancy) / per_extra))
 
     def _key(self, nbrs):
         return (nbrs.max_occupancy, nbrs.cell_list_capacity)

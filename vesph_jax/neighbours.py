@@ -1,9 +1,11 @@
 """jax-md neighbour lists for the SPH pair passes.
 
-Lists are `OrderedSparse` (each pair once, i < j) with a skin: built for r_cut + skin and rebuilt
+Lists are jax-md `Dense` ((N, K): each particle's neighbours, so each pair twice) or
+`OrderedSparse` (each pair once, i < j), as `SolverConfig.neighbour_format` says, with a skin: built for r_cut + skin and rebuilt
 inside the jitted step only when a particle has moved skin/2 since the last build (jax-md's
 `update`). Wall–wall pairs are masked out: they carry no physics, and with fluid particles first
-this makes i the fluid particle of every pair (see `equations`). Overflow is never silent: the list's
+in the sparse format this makes i the fluid particle of every pair, and in the dense one the
+wall rows hold only fluid neighbours (see `equations`). Overflow is never silent: the list's
 error flag is carried out of every chunk and the driver reallocates and redoes the chunk
 (`integrator.simulate`), or raises inside traced rollouts.
 
@@ -37,7 +39,7 @@ def neighbour_fns(cfg: SolverConfig, n: int):
         dr_threshold=cfg.skin * cfg.dx,
         capacity_multiplier=cfg.capacity_multiplier,
         custom_mask_function=mask_wall_pairs,
-        format=partition.OrderedSparse,
+        format=partition.Dense if cfg.neighbour_format == "dense" else partition.OrderedSparse,
     )
 
 

@@ -1,0 +1,191 @@
+"""Convergence of the drop impact in Δx: d(T), h(T), observed order and Richardson estimates.
+
+    python benchmarks/drop_convergence.py --case validation --dx 4e-4 2.5e-4 1.6e-4
+    python benchmarks/drop_convergence.py --case re0.2 --dx 8e-4 4e-4 2.5e-4
+    python benchmarks/drop_convergence.py --case validation --report    # table + figure only
+
+Each run is the spec's scene (§6) with the drop defaults (`vesph run` as is, float64, Δt from
+the stability limits), the validation case Re = 5, Wi = 1, β = 0.1 to T = 6, or Re = 0.2 (same
+Wi, β) to T = 8 with the released wall of the bouncing studies (`wall_suction = false`,
+`wall_adhesion = false`, `wall_normal_ghost = free`, `benchmarks/paper_sweeps.py`). Runs already
+in the JSON file are kept (the script is restartable per resolution).
+
+For a quantity f at the three finest resolutions h₁ > h₂ > h₃ the observed order p solves
+(f₁ − f₂)/(f₂ − f₃) = (h₁ᵖ − h₂ᵖ)/(h₂ᵖ − h₃ᵖ) (bisection on p ∈ (0, 8]); where the differences
+change sign the convergence is oscillatory and no order is given. The Richardson estimate is
+f₃ + (f₃ − f₂)/((h₂/h₃)ᵖ − 1), and its error bar Roache's grid convergence index
+GCI = 1.25 |f₃ − f₂| / ((h₂/h₃)ᵖ − 1) (Roache, J. Fluids Eng. 116 (1994) 405).
+Writes ``benchmarks/results/drop_convergence_<case>.json`` and ``.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+RESULTS = Path(__file__).resolve().parent / "results"
+CASES = {
+    "validation": {"re": 5.0, "wi": 1.0, "beta": 0.1, "t_end": 6.0, "solver": {}},
+    "re0.2": {
+        "re": 0.2,
+        "wi": 1.0,
+        "beta": 0.1,
+        "t_end": 8.0,
+        "solver": {"wall_suction": False, "wall_adhesion": False, "wall_normal_ghost": "free"},
+    },
+}
+QUANTITIES = ("d_max", "d_min", "h_max")
+
+
+def observed_order(h, f):
+    """(p, Richardson estimate, GCI) from three (h, f) pairs, h decreasing; None where the
+    convergence is not monotone."""
+    (h1, h2, h3), (f1, f2, f3) = h, f
+    e21, e32 = f1 - f2, f2 - f3
+    if e32 == 0 or e21 == 0 or (e21 > 0) != (e32 > 0):
+        return None
+    target = e21 / e32
+
+    def g(p):
+        return (h1**p - h2**p) / (h2**p - h3**p) - target
+
+    lo, hi = 1e-6, 8.0
+    if g(lo) * g(hi) > 0:
+        return None
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if g(lo) * g(mid) <= 0:
+            hi = mid
+        else:
+            lo = mid
+    p = 0.5 * (lo + hi)
+    r = h2 / h3
+    ext = f3 + (f3 - f2) / (r**p - 1)
+    gci = 1.25 * abs(f3 - f2) / (r**p - 1)
+    return p, ext, gci
+
+
+def run(case, dx):
+    from vesph_jax.drop_run import RunOptions, run_drop
+
+    c = CASES[case]
+    opts = RunOptions(
+        re=c["re"],
+        wi=c["wi"],
+        beta=c["beta"],
+        dx=dx,
+        t_end=c["t_end"],
+        precision="float64",
+        save_every=0.05,
+        solver=dict(c["solver"]),
+    )
+    t0 = time.perf_counter()
+    r = run_drop(opts)
+    return {
+        "dx": dx,
+        "n_fluid": int(r.fields["x"].shape[1]),
+        "summary": {k: r.summary[k] for k in QUANTITIES + ("min_pair_over_dx", "bounce")},
+        "dt": r.dt,
+        "n_steps": r.n_steps,
+        "timing": r.timing,
+        "wall_s": time.perf_counter() - t0,
+        "T": r.T.tolist(),
+        "spread": r.spread.tolist(),
+        "height": r.height.tolist(),
+    }
+
+
+def report(case, data):
+    runs = sorted(data["runs"], key=lambda r: -r["dx"])
+    lines = [f"case {case}: " + json.dumps({k: v for k, v in CASES[case].items()})]
+    lines.append(
+        f"{'dx [m]':>9s} {'N_fluid':>7s} {'steps':>7s} {'wall s':>7s} "
+        + " ".join(f"{q:>8s}" for q in QUANTITIES)
+    )
+    for r in runs:
+        lines.append(
+            f"{r['dx']:9.2e} {r['n_fluid']:7d} {r['n_steps']:7d} {r['wall_s']:7.0f} "
+            + " ".join(f"{r['summary'][q]:8.4f}" for q in QUANTITIES)
+        )
+    est = {}
+    if len(runs) >= 3:
+        three = runs[-3:]
+        h = [r["dx"] for r in three]
+        for q in QUANTITIES:
+            f = [r["summary"][q] for r in three]
+            o = observed_order(h, f)
+            if o is None:
+                est[q] = {"order": None, "note": "not monotone (or zero differences)", "f": f}
+                lines.append(f"  {q}: not monotone over Δx = {h}: {np.round(f, 4).tolist()}")
+            else:
+                p, ext, gci = o
+                est[q] = {"order": p, "richardson": ext, "gci": gci, "f": f, "dx": h}
+                lines.append(f"  {q}: observed order {p:.2f}, Richardson {ext:.4f} ± {gci:.4f}")
+    return "\n".join(lines), est
+
+
+def plot(case, data):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    runs = sorted(data["runs"], key=lambda r: -r["dx"])
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+    for r in runs:
+        lab = f"Δx = {r['dx']:.2g} m"
+        axes[0].plot(r["T"], r["spread"], label=lab)
+        axes[1].plot(r["T"], r["height"], label=lab)
+    axes[0].set(xlabel="T", ylabel="d(T)", title=f"{case}: spreading")
+    axes[1].set(xlabel="T", ylabel="h(T)", title=f"{case}: height above the wall")
+    axes[0].legend()
+    ax = axes[2]
+    hs = np.array([r["dx"] for r in runs])
+    for q, m in zip(QUANTITIES, "osd", strict=True):
+        f = np.array([r["summary"][q] for r in runs])
+        ax.plot(hs, f, m + "-", label=q)
+        e = data.get("estimates", {}).get(q, {})
+        if e.get("order") is not None:
+            ax.errorbar([0], [e["richardson"]], yerr=[e["gci"]], fmt=m, capsize=4, color="k")
+    ax.set(xlabel="Δx [m] (Richardson estimates at 0)", title="diagnostics against Δx")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(RESULTS / f"drop_convergence_{case}.png", dpi=110)
+    plt.close(fig)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--case", choices=sorted(CASES), default="validation")
+    ap.add_argument("--dx", type=float, nargs="*", default=[4e-4, 2.5e-4, 1.6e-4])
+    ap.add_argument("--report", action="store_true", help="no runs: table and figure only")
+    args = ap.parse_args(argv)
+    out = RESULTS / f"drop_convergence_{args.case}.json"
+    data = json.loads(out.read_text()) if out.exists() else {"runs": []}
+    data["case"] = CASES[args.case]
+    if not args.report:
+        for dx in args.dx:
+            if any(math.isclose(r["dx"], dx) for r in data["runs"]):
+                continue
+            rec = run(args.case, dx)
+            data["runs"].append(rec)
+            data["command"] = "python benchmarks/drop_convergence.py " + " ".join(argv or [])
+            data["date"] = time.strftime("%Y-%m-%d %H:%M:%S")
+            out.write_text(json.dumps(data))
+            print(f"dx {dx:g}: {rec['summary']} ({rec['wall_s']:.0f} s)", flush=True)
+    text, est = report(args.case, data)
+    data["estimates"] = est
+    out.write_text(json.dumps(data))
+    print(text)
+    plot(args.case, data)
+
+
+if __name__ == "__main__":
+    import sys
+
+    main(sys.argv[1:])
