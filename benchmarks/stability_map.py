@@ -16,8 +16,8 @@ cell says otherwise; the validation case is Re = 5, Wi = 1, β = 0.1, the low-Re
 * ``wi``: the Weissenberg ladder Wi = 0.01 … 1000 at Re = 0.2, β ∈ {0.01, 0.1}, with the
   exponential-Euler τ update (spec §2) and the log-conformation update (Fattal & Kupferman 2004,
   `constitutive = "log"`): min eig of the conformation tensor A over time.
-* ``dt``: multiples 1, 1.5, 2, 3, 4 of the stable Δt (spec §5) and the paper's fixed 1e-6 s, at
-  both Re.
+* ``dt``: multiples 1, 1.5, 2, 3, 4, 6, 8, 12 of the stable Δt (spec §5) and the paper's fixed
+  1e-6 s, at both Re.
 * ``c``: the sound speed c = 6.25, 12.5 (the spec's), 25, 50 m/s in the validation case: Mach
   number max|v|/c and max |ρ/ρ₀ − 1| against c.
 
@@ -78,7 +78,7 @@ def cells(groups):
                     )
     if "dt" in groups:
         for case, base in (("Re=5", VALIDATION), ("Re=0.2", LOW_RE)):
-            for f in (1.0, 1.5, 2.0, 3.0, 4.0, "paper"):
+            for f in (1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, "paper"):
                 label = "paper 1e-6 s" if f == "paper" else f"{f:g} x stable"
                 out.append({"group": "dt", "name": f"{case} dt {label}", **base, "dt_factor": f})
     if "c" in groups:
@@ -87,9 +87,10 @@ def cells(groups):
     return out
 
 
-def concentration_spread(x, y, rho, surface, dx, h, rho0):
-    """Std of C_i = Σ_j V_j W_ij (self included, V_j = m/ρ_j) over the particles that are not
-    surface particles and have no surface particle within 2h."""
+def concentration_spread(x, y, rho, surface, dx, h, rho0, wx, wy):
+    """Std of C_i = Σ_j V_j W_ij (self included, V_j = m/ρ_j for fluid, Δx² for the wall
+    particles at (wx, wy), as in the solver's sums) over the fluid particles that are not surface
+    particles and have no surface particle within 2h."""
     from scipy.spatial import cKDTree
 
     from vesph_jax.kernels import cubic_w
@@ -107,6 +108,9 @@ def concentration_spread(x, y, rho, surface, dx, h, rho0):
     near = surf.copy()
     near[pairs[:, 0]] |= surf[pairs[:, 1]]
     near[pairs[:, 1]] |= surf[pairs[:, 0]]
+    wr, wi = cKDTree(np.stack([wx, wy], 1)).query(pts, k=32, distance_upper_bound=2 * h)
+    ok = np.isfinite(wr)
+    c += dx * dx * np.sum(np.where(ok, np.asarray(cubic_w(np.where(ok, wr, 0.0), h)), 0.0), 1)
     interior = ~near
     return float(np.std(c[interior])) if interior.sum() > 5 else float("nan")
 
@@ -158,6 +162,11 @@ def run_cell(cell, dx, t_end, precision):
         with h5py.File(path, "r") as fh:
             d = {g: {k: fh[g][k][()] for k in fh[g]} for g in ("series", "monitor", "particles")}
     scene = opts.drop()
+    import jax.numpy as jnp
+
+    cfg, st0 = scene.build(jnp.float64 if precision == "float64" else jnp.float32)
+    wx = np.asarray(st0.x)[cfg.n_fluid :]
+    wy = np.asarray(st0.y)[cfg.n_fluid :]
     ser, mon, par = d["series"], d["monitor"], d["particles"]
     rec["T"] = ser["T"].tolist()
     rec["spread"] = ser["spread"].tolist()
@@ -175,7 +184,15 @@ def run_cell(cell, dx, t_end, precision):
             continue
         cs.append(
             concentration_spread(
-                par["x"][k], par["y"][k], par["rho"][k], par["surface"][k], dx, h, scene.rho0
+                par["x"][k],
+                par["y"][k],
+                par["rho"][k],
+                par["surface"][k],
+                dx,
+                h,
+                scene.rho0,
+                wx,
+                wy,
             )
         )
     rec["c_spread"] = cs
@@ -329,6 +346,7 @@ def main(argv=None):
     ap.add_argument("--precision", default="float64")
     ap.add_argument("--only", default="", help="run only cells whose name contains this")
     ap.add_argument("--plot-only", action="store_true")
+    ap.add_argument("--missing", action="store_true", help="run only cells not in the JSON yet")
     args = ap.parse_args(argv)
     tag = f"{args.dx:g}"
     out = RESULTS / f"stability_map_dx{tag}.json"
@@ -339,6 +357,9 @@ def main(argv=None):
         return
     old = json.loads(out.read_text())["cells"] if out.exists() else []
     todo = [c for c in cells(args.groups) if args.only in c["name"]]
+    if args.missing:
+        done = {r["name"] for r in old}
+        todo = [c for c in todo if c["name"] not in done]
     names = {c["name"] for c in todo}
     records = [r for r in old if r["name"] not in names]
     meta = {}

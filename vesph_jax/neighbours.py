@@ -30,7 +30,9 @@ def neighbour_fns(cfg: SolverConfig, n: int):
     def mask_wall_pairs(idx):
         row = jnp.arange(idx.shape[0])[:, None]
         wall_wall = (row >= nf) & (idx >= nf) & (idx < idx.shape[0])
-        return jnp.where(wall_wall, idx.shape[0], idx)
+        # int32 as jax-md's own buffers: without a cell list (small boxes) its candidates are
+        # int64 under x64, which its pruning scatters into int32 (a FutureWarning, later an error)
+        return jnp.where(wall_wall, idx.shape[0], idx).astype(jnp.int32)
 
     return partition.neighbor_list(
         displacement,

@@ -1,0 +1,152 @@
+"""The speed–accuracy chart of the drop impact: error of d_max, d_min (and h_max) against wall time.
+
+    python benchmarks/speed_accuracy.py
+
+No runs of its own: it reads the measured runs of `drop_convergence.py` (Δx ladder, float64,
+Δt from the stability limits) and of `stability_map.py` (Δx = 8e-4: multiples of the stable Δt,
+the paper's fixed 1e-6 s, the sound speed, shifting and artificial-stress variants), and charts,
+for the validation case (Re = 5, Wi = 1, β = 0.1), |d_max − d_max,ref| and |d_min − d_min,ref|
+against the wall time of the run (imports excluded, compile included). The reference is the
+Richardson estimate of `drop_convergence.py` where its three finest runs converge monotonically,
+else its finest run (said in the JSON). The Pareto front (no other point both faster and more
+accurate) is drawn. For Re = 0.2 the same for h_max from the Δx ladder with the released wall.
+Writes ``benchmarks/results/speed_accuracy.json`` and ``.png``.
+
+Wall times were measured on the 2-core CPU with other jobs sometimes running beside them: read
+them as ±30 %.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+RESULTS = Path(__file__).resolve().parent / "results"
+
+
+def _reference(conv, q):
+    e = conv.get("estimates", {}).get(q, {})
+    if e.get("order") is not None:
+        return e["richardson"], f"Richardson estimate (order {e['order']:.2f})"
+    finest = min(conv["runs"], key=lambda r: r["dx"])
+    return finest["summary"][q], f"finest run, Δx = {finest['dx']:g}"
+
+
+def points_validation():
+    conv = json.loads((RESULTS / "drop_convergence_validation.json").read_text())
+    pts = []
+    for r in conv["runs"]:
+        pts.append(
+            {
+                "label": f"Δx {r['dx']:g}",
+                "family": "Δx (stable Δt)",
+                "wall_s": r["wall_s"],
+                "d_max": r["summary"]["d_max"],
+                "d_min": r["summary"]["d_min"],
+            }
+        )
+    smap = RESULTS / "stability_map_dx0.0008.json"
+    if smap.exists():
+        for c in json.loads(smap.read_text())["cells"]:
+            if not c["name"].startswith("Re=5") or c["status"] != "ok":
+                continue
+            fam = {"dt": "Δt policy, Δx 8e-4", "c": "sound speed, Δx 8e-4"}.get(
+                c["group"], "shifting / art. stress, Δx 8e-4"
+            )
+            pts.append(
+                {
+                    "label": c["name"].replace("Re=5 ", ""),
+                    "family": fam,
+                    "wall_s": c["wall_s"],
+                    "d_max": c["summary"]["d_max"],
+                    "d_min": c["summary"]["d_min"],
+                }
+            )
+    refs = {q: _reference(conv, q) for q in ("d_max", "d_min")}
+    for p in pts:
+        for q in ("d_max", "d_min"):
+            p[f"err_{q}"] = abs(p[q] - refs[q][0])
+    return pts, refs
+
+
+def pareto(pts, key):
+    front, best = [], np.inf
+    for p in sorted(pts, key=lambda p: p["wall_s"]):
+        if p[key] < best:
+            front.append(p)
+            best = p[key]
+    return front
+
+
+def main():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    pts, refs = points_validation()
+    out = {"validation": {"reference": refs, "points": pts}}
+    fig, axes = plt.subplots(1, 3, figsize=(17, 5))
+    markers = dict(zip(sorted({p["family"] for p in pts}), "osd^v<>", strict=False))
+    for ax, q in zip(axes[:2], ("d_max", "d_min"), strict=True):
+        key = f"err_{q}"
+        for fam, m in markers.items():
+            sel = [p for p in pts if p["family"] == fam]
+            ax.scatter([p["wall_s"] for p in sel], [p[key] for p in sel], marker=m, label=fam)
+            for p in sel:
+                ax.annotate(p["label"], (p["wall_s"], p[key]), fontsize=6)
+        front = pareto(pts, key)
+        ax.plot([p["wall_s"] for p in front], [p[key] for p in front], "k--", lw=0.8)
+        out["validation"][f"pareto_{q}"] = [p["label"] for p in front]
+        ax.set(
+            xscale="log",
+            yscale="log",
+            xlabel="wall time of the run [s]",
+            ylabel=f"|{q} − reference|",
+            title=f"validation case: {q} (reference {refs[q][0]:.4f}, {refs[q][1]})",
+        )
+        ax.title.set_fontsize(8)
+        ax.legend(fontsize=7)
+    ax = axes[2]
+    cpath = RESULTS / "drop_convergence_re0.2.json"
+    if cpath.exists():
+        conv = json.loads(cpath.read_text())
+        ref, how = _reference(conv, "h_max")
+        rows = []
+        for r in conv["runs"]:
+            rows.append(
+                {
+                    "label": f"Δx {r['dx']:g}",
+                    "wall_s": r["wall_s"],
+                    "h_max": r["summary"]["h_max"],
+                    "err_h_max": abs(r["summary"]["h_max"] - ref),
+                }
+            )
+        out["re0.2"] = {"reference": [ref, how], "points": rows}
+        ax.plot([r["wall_s"] for r in rows], [r["err_h_max"] for r in rows], "o-")
+        for r in rows:
+            ax.annotate(r["label"], (r["wall_s"], r["err_h_max"]), fontsize=7)
+        ax.set(
+            xscale="log",
+            yscale="log",
+            xlabel="wall time of the run [s]",
+            ylabel="|h_max − reference|",
+            title=f"Re = 0.2 bounce (released wall): reference {ref:.4f}, {how}",
+        )
+        ax.title.set_fontsize(8)
+    else:
+        ax.axis("off")
+    fig.tight_layout()
+    fig.savefig(RESULTS / "speed_accuracy.png", dpi=110)
+    (RESULTS / "speed_accuracy.json").write_text(json.dumps(out, indent=1))
+    for q in ("d_max", "d_min"):
+        print(f"{q}: reference {refs[q][0]:.4f} ({refs[q][1]})")
+        for p in sorted(pts, key=lambda p: p["wall_s"]):
+            print(f"   {p['label']:40s} {p['wall_s']:8.1f} s  error {p[f'err_{q}']:.4f}")
+        print("   Pareto front:", out["validation"][f"pareto_{q}"])
+
+
+if __name__ == "__main__":
+    main()
