@@ -120,8 +120,10 @@ def report(case, data):
             f = [r["summary"][q] for r in three]
             o = observed_order(h, f)
             if o is None:
-                est[q] = {"order": None, "note": "not monotone (or zero differences)", "f": f}
-                lines.append(f"  {q}: not monotone over Δx = {h}: {np.round(f, 4).tolist()}")
+                same = len(set(f)) == 1
+                note = "the same at every Δx" if same else "not monotone"
+                est[q] = {"order": None, "note": note, "f": f}
+                lines.append(f"  {q}: {note} over Δx = {h}: {np.round(f, 4).tolist()}")
             else:
                 p, ext, gci = o
                 est[q] = {"order": p, "richardson": ext, "gci": gci, "f": f, "dx": h}

@@ -172,10 +172,12 @@ def run_cell(cell, dx, t_end, precision):
     rec["spread"] = ser["spread"].tolist()
     rec["height"] = ser["height"].tolist()
     rec["T_reached"] = float(ser["T"][-1])
-    rec["min_pair_over_dx"] = (mon["min_pair"] / dx).tolist()
-    rec["min_eig_A"] = mon["min_eig"].tolist()
-    rec["max_drho"] = mon["drho"].tolist()
-    rec["mach"] = (mon["vmax"] / scene.c).tolist()
+    # a failure inside the first chunk leaves no monitor rows
+    nothing = np.zeros(0)
+    rec["min_pair_over_dx"] = (mon.get("min_pair", nothing) / dx).tolist()
+    rec["min_eig_A"] = mon.get("min_eig", nothing).tolist()
+    rec["max_drho"] = mon.get("drho", nothing).tolist()
+    rec["mach"] = (mon.get("vmax", nothing) / scene.c).tolist()
     h = 1.5 * dx
     cs = []
     for k in range(len(par["T"])):
@@ -219,6 +221,12 @@ def _finite(a):
     return a[np.isfinite(a)]
 
 
+def _metrics(r):
+    """The finite values of a cell's series: min pair/Δx, min eig A, C spread, Mach, |Δρ|/ρ₀."""
+    keys = ("min_pair_over_dx", "min_eig_A", "c_spread", "mach", "max_drho")
+    return tuple(_finite(r.get(k, [])) for k in keys)
+
+
 def table(records):
     rows = []
     head = (
@@ -227,17 +235,41 @@ def table(records):
     )
     rows.append(head)
     for r in records:
-        mp = _finite(r.get("min_pair_over_dx", []))
-        me = _finite(r.get("min_eig_A", []))
-        cs = _finite(r.get("c_spread", []))
-        ma = _finite(r.get("mach", []))
-        dr = _finite(r.get("max_drho", []))
+        mp, me, cs, ma, dr = _metrics(r)
         t_end = r.get("fail_T") if r["status"] == "failed" else r.get("T_reached")
         rows.append(
             f"{r['name']:44s} {r['status']:7s} {t_end if t_end is not None else float('nan'):5.2f} "
             f"{mp.min() if mp.size else math.nan:11.3f} {cs.max() if cs.size else math.nan:8.4f} "
             f"{me.min() if me.size else math.nan:10.3g} {ma.max() if ma.size else math.nan:6.3f} "
             f"{dr.max() if dr.size else math.nan:7.4f} {r['wall_s']:7.1f}  {r.get('cause', '')}"
+        )
+    return "\n".join(rows)
+
+
+def markdown(records):
+    """The map as a markdown table (for benchmarks/results/README.md)."""
+    rows = [
+        "| cell | outcome | T reached | min pair/Δx | max C spread | min eig A | max Mach "
+        "| max abs(Δρ/ρ₀) | d_max | d_min | wall s |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for r in records:
+        mp, me, cs, ma, dr = _metrics(r)
+        sm = r.get("summary", {})
+        if r["status"] == "ok":
+            outcome, t = "finished", r.get("T_reached")
+        else:
+            outcome = f"**failed** at step {r['fail_step']}: {r['cause']}"
+            t = r["fail_T"]
+
+        def f(a, fn, fmt):
+            return format(fn(a), fmt) if a.size else "—"
+
+        rows.append(
+            f"| {r['name']} | {outcome} | {t:.2f} | {f(mp, np.min, '.3f')} | "
+            f"{f(cs, np.max, '.4f')} | {f(me, np.min, '.3g')} | {f(ma, np.max, '.3f')} | "
+            f"{f(dr, np.max, '.3f')} | {sm.get('d_max', float('nan')):.3f} | "
+            f"{sm.get('d_min', float('nan')):.3f} | {r['wall_s']:.0f} |"
         )
     return "\n".join(rows)
 
@@ -353,6 +385,7 @@ def main(argv=None):
     if args.plot_only:
         records = json.loads(out.read_text())["cells"]
         print(table(records))
+        print(markdown(records))
         plot(records, tag)
         return
     old = json.loads(out.read_text())["cells"] if out.exists() else []
