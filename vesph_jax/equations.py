@@ -639,25 +639,12 @@ def pass_two(
         vv = pr.valid.astype(pr.w.dtype)
         cols_i += [occ_i, surface_prev[j] * vv]
         cols_j += [occ_j, surface_prev[i] * vv]
-    dense = pr.i.ndim == 2
-    if need_gradients and not dense:
+    if need_gradients:
         for a in (mg.rho, mg.txx, mg.txy, mg.tyy):
             d = a[j] - a[i]
             cols_i += [vj * d * gx, vj * d * gy]
             cols_j += [vi * d * gx, vi * d * gy]
     s = _reduce(pr, n, cols_i, cols_j)
-    if need_gradients and dense:
-        # one row gather of the four fields, (N_f, K, 4), and arithmetic over all four at once:
-        # on CPU this is ~2x cheaper than four separate gathers and eight columns
-        tab = jnp.stack([mg.rho, mg.txx, mg.txy, mg.tyy], axis=-1)
-        d = tab[j] - tab[i]
-        gsum = jnp.concatenate(
-            [jnp.sum(d * (vj * gx)[..., None], axis=1), jnp.sum(d * (vj * gy)[..., None], axis=1)],
-            axis=-1,
-        )  # (N_f, 8): d/dx of the four fields, then d/dy
-        gsum = jnp.pad(gsum, ((0, n - gsum.shape[0]), (0, 0)))
-        order = [0, 4, 1, 5, 2, 6, 3, 7]  # the column order of the sparse path: x, y per field
-        s = jnp.concatenate([s, gsum[:, order]], axis=-1)
     c = 2
     if nrm is not None:
         occ = s[:, 2] > 0
