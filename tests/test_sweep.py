@@ -16,14 +16,25 @@ BASE = dict(
 POINTS = [(5.0, 1.0, 0.1), (5.0, 0.0, 1.0), (1.0, 2.0, 0.05)]
 
 
+def assert_round_off_equal(a, b, scale, what=""):
+    """Equal up to round-off and its amplification. Vmapped XLA code sums in another order, and
+    300 steps through an impact amplify that. Measured (error / field scale, member Re=1, Wi=2,
+    β=0.05, the most sensitive): median 3e-17, 90 % quantile 1e-11, 99 % 5e-10, max 1.2e-8 in x
+    (2 of 1264 values; the other members stay below 4e-13). So: 90 % of values within 1e-10 of
+    scale and all within 1e-6 (a wrong member or parameter differs by > 1e-3: test below)."""
+    err = np.abs(np.asarray(a) - np.asarray(b)) / scale
+    assert np.all(np.isfinite(err)), what
+    assert np.quantile(err, 0.9) <= 1e-10, (what, float(np.quantile(err, 0.9)))
+    assert err.max() <= 1e-6, (what, float(err.max()))
+
+
 @pytest.fixture(scope="module")
 def sweep():
     return run_sweep(RunOptions(**BASE), points=POINTS, mode="vmap")
 
 
 def test_batch_equals_single_runs(sweep):
-    """Equal to round-off: vmapped XLA code sums in another order, and 300 steps through an
-    impact amplify that to ~1e-9 relative in a few particles; 1e-8 of the field's scale."""
+    """Each member equals its single run with the batch's Δt (`assert_round_off_equal`)."""
     assert sweep.T.size == 4
     for k, (re, wi, beta) in enumerate(POINTS):
         single = run_drop(RunOptions(**BASE, re=re, wi=wi, beta=beta, dt=sweep.dt))
@@ -31,10 +42,18 @@ def test_batch_equals_single_runs(sweep):
         for name in ("x", "y", "vx", "vy", "rho", "txx", "txy", "tyy"):
             a, b = sweep.fields[name][k], single.fields[name]
             scale = np.abs(b).max() + 1e-30
-            np.testing.assert_allclose(a, b, rtol=0, atol=1e-8 * scale, err_msg=f"{k} {name}")
+            assert_round_off_equal(a, b, scale, f"{k} {name}")
         np.testing.assert_allclose(sweep.spread[k], single.spread, rtol=1e-10)
         # the batch rebuilds when any member needs it: at least as often as each member
         assert sweep.monitor["n_rebuild"][k].sum() >= single.monitor["n_rebuild"].sum()
+
+
+def test_members_differ_beyond_the_tolerance(sweep):
+    """The equality tests can fail: members with other parameters differ by far more than 1e-6."""
+    for name in ("x", "vy"):
+        f = sweep.fields[name]
+        scale = np.abs(f).max()
+        assert np.abs(f[0, -1] - f[2, -1]).max() / scale > 1e-3
 
 
 def test_newtonian_corner_in_a_batch(sweep):
@@ -90,9 +109,7 @@ def test_map_mode_equals_vmap_mode(sweep):
     assert mapped.dt == sweep.dt
     for name in ("x", "vy", "txx"):
         scale = np.abs(sweep.fields[name]).max() + 1e-30
-        np.testing.assert_allclose(
-            mapped.fields[name], sweep.fields[name], rtol=0, atol=1e-8 * scale
-        )
+        assert_round_off_equal(mapped.fields[name], sweep.fields[name], scale, name)
     np.testing.assert_allclose(mapped.members["h_max"], sweep.members["h_max"], atol=1e-9)
 
 
@@ -106,13 +123,15 @@ from vesph_jax.sweep import run_sweep
 BASE = dict(dx=1e-3, t_end=0.2, save_every=0.1, precision="float64", scene={"height": 0.55, "c": 20.0})
 pts = [(5.0, 1.0, 0.1), (1.0, 2.0, 0.05)]
 res = run_sweep(RunOptions(**BASE), points=pts, mode="vmap")
-err = 0.0
+err, q90 = 0.0, 0.0
 for k, (re, wi, beta) in enumerate(pts):
     one = run_drop(RunOptions(**BASE, re=re, wi=wi, beta=beta, dt=res.dt))
     for name in ("x", "vy", "txx"):
         b = one.fields[name]
-        err = max(err, float(np.abs(res.fields[name][k] - b).max() / (np.abs(b).max() + 1e-30)))
-print(json.dumps({"devices": jax.device_count(), "sharded_over": res.devices, "err": err}))
+        e = np.abs(res.fields[name][k] - b) / (np.abs(b).max() + 1e-30)
+        err = max(err, float(e.max()))
+        q90 = max(q90, float(np.quantile(e, 0.9)))
+print(json.dumps({"devices": jax.device_count(), "sharded_over": res.devices, "err": err, "q90": q90}))
 """
 
 
@@ -131,4 +150,5 @@ def test_batch_sharded_over_two_cpu_devices():
     assert p.returncode == 0, p.stderr[-2000:]
     out = json.loads(p.stdout.strip().splitlines()[-1])
     assert out["devices"] == 2 and out["sharded_over"] == 2
-    assert out["err"] < 1e-8
+    # the tolerance of `assert_round_off_equal`
+    assert out["err"] <= 1e-6 and out["q90"] <= 1e-10
