@@ -1,6 +1,7 @@
 """Start-up planar Poiseuille flow in the periodic SPH channel: convergence against the series.
 
-    python benchmarks/channel_convergence.py [--res 10,20,40,80] [--newtonian-res 10,20,40] [--out benchmarks/results/channel_convergence]
+    python benchmarks/channel_convergence.py [--res 10,20,40,80] [--newtonian-res 10,20,40]
+        [--viscous-eta2 0] [--out benchmarks/results/channel_convergence]
 
 Cases (L = 10 mm, ρ = 1000 kg/m³, η₀ = 1 Pa·s, F = 1.2 m/s², c = 1 m/s, float64, t ≤ 10 λ₁ of
 the first case, 100 saves):
@@ -35,6 +36,7 @@ jax.config.update("jax_enable_x64", True)
 import jax.numpy as jnp  # noqa: E402
 
 from vesph_jax.analytic import newtonian_poiseuille, waters_king  # noqa: E402
+from vesph_jax.config import SolverConfig  # noqa: E402
 from vesph_jax.integrator import Simulator  # noqa: E402
 from vesph_jax.scenes.layer import PeriodicLayer  # noqa: E402
 from vesph_jax.timestep import stable_dt, steps_per_interval  # noqa: E402
@@ -56,11 +58,11 @@ def series(y, t, E, beta):
     return waters_king(y, t, F=F, L=L, nu0=NU, lam=E * RHO * L * L / ETA0, beta=beta)
 
 
-def run(nres, E, beta, n_saves=100, c=C):
+def run(nres, E, beta, n_saves=100, c=C, **cfg_options):
     dx = L / nres
     lam = E * RHO * L * L / ETA0
     lay = PeriodicLayer(dx=dx, width=L / 2, depth=L, c=c, eta=ETA0, top_wall=True, g=0.0)
-    cfg, st = lay.build(jnp.float64)
+    cfg, st = lay.build(jnp.float64, **cfg_options)
     prm = lay.params(jnp.float64, lam=lam, beta=beta, gx=F, gy=0.0)
     dt_max, active, _ = stable_dt(
         h=cfg.h, rho0=RHO, c=c, eta0=ETA0, beta=beta, lam=lam, g=0.0, v_bound=3 * UBAR
@@ -104,6 +106,12 @@ def main():
     ap.add_argument("--res", default="10,20,40,80")
     ap.add_argument("--newtonian-res", default="10,20,40")
     ap.add_argument("--c", type=float, default=C, help="sound speed [m/s] (default: 1)")
+    ap.add_argument(
+        "--viscous-eta2",
+        type=float,
+        default=None,
+        help="η²/h² of the Morris viscous term (SolverConfig.viscous_eta2; default: the solver's)",
+    )
     ap.add_argument("--out", default="benchmarks/results/channel_convergence")
     a = ap.parse_args()
     res_ob = [int(v) for v in a.res.split(",")]
@@ -112,11 +120,13 @@ def main():
         "command": "python " + " ".join(sys.argv),
         "machine": platform.processor() or platform.machine(),
         "setup": dict(L=L, rho=RHO, eta0=ETA0, F=F, c=a.c, ubar=UBAR, t_end=10 * LAM_REF),
+        "viscous_eta2": a.viscous_eta2 if a.viscous_eta2 is not None else SolverConfig.viscous_eta2,
         "cases": {},
     }
     for name, case in CASES.items():
         ress = res_n if name == "newtonian" else res_ob
-        rows = [run(n, **case, c=a.c) for n in ress]
+        opts = {} if a.viscous_eta2 is None else {"viscous_eta2": a.viscous_eta2}
+        rows = [run(n, **case, c=a.c, **opts) for n in ress]
         for r in rows:
             print(name, r["L_over_dx"], f"centre {r['centre_err_max']:.4f}",
                   f"profile {r['profile_err_max']:.4f}", f"{r['wall_s']:.1f} s", flush=True)  # fmt: skip

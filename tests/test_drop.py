@@ -41,6 +41,9 @@ def test_short_drop_invariants(drop_sim):
     f = res.fields
     for k in ("x", "y", "vx", "vy", "rho", "txx", "txy", "tyy"):
         assert np.all(np.isfinite(f[k])), k
+    # the t = 0 snapshot is the initialised state: it holds the surface flags (the lattice
+    # disc's perimeter, tests/test_free_surface.py), as every later snapshot does
+    assert 0 < f["surface"][0].sum() < 0.5 * f["surface"][0].size
     # the drop has reached the wall in this window (contact ~ 0.06 d0 / V = 1.2 ms)
     assert f["y"][-1].min() < 1.0 * sc.dx < f["y"][0].min()
     m = sc.rho0 * sc.dx**2

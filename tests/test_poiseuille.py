@@ -34,13 +34,13 @@ def test_newtonian_limit_of_series():
         np.testing.assert_allclose(a, b, atol=2e-4 * F * L * L / nu)
 
 
-def _channel(nres, lam, beta, n_saves=10):
+def _channel(nres, lam, beta, n_saves=10, **cfg_options):
     L, eta0, rho, c = 0.01, 1.0, 1000.0, 1.0
     dx = L / nres
     F = 1.2
     # width ≥ 3 cell-list cells: jax-md's no-cell-list path warns (int64→int32 scatter) under x64
     lay = PeriodicLayer(dx=dx, width=12 * dx, depth=L, c=c, eta=eta0, top_wall=True, g=0.0)
-    cfg, st = lay.build(jnp.float64)
+    cfg, st = lay.build(jnp.float64, **cfg_options)
     prm = lay.params(jnp.float64, lam=lam, beta=beta, gx=F, gy=0.0)
     dt, _, _ = stable_dt(h=cfg.h, rho0=rho, c=c, eta0=eta0, beta=beta, lam=lam, g=0.0, v_bound=0.1)
     t_end = 10 * lam if lam > 0 else 0.1
@@ -54,8 +54,9 @@ def _channel(nres, lam, beta, n_saves=10):
 
 @pytest.mark.slow
 def test_oldroyd_b_channel_centreline():
-    """E = 0.25, β = 1/9, L/Δx = 20: centreline within 4 % of ū∞ over t ≤ 10λ₁ (measured: max 3.4 % at t ≈ 3λ₁;
-    benchmarks/poiseuille_check.py gives 2 % at L/Δx = 20)."""
+    """E = 0.25, β = 1/9, L/Δx = 20: centreline within 4 % of ū∞ over t ≤ 10λ₁, 10 saves
+    (measured: max 3.25 % at t = 3λ₁; benchmarks/channel_convergence.py, with 100 saves, finds
+    3.6 % at L/Δx = 20 and 1.3 % at 40)."""
     lam = 0.25 * 1000 * 0.01**2 / 1.0
     res, p = _channel(20, lam, 1 / 9)
     ubar = p["F"] * p["L"] ** 2 / (12 * p["nu0"])
@@ -70,3 +71,20 @@ def test_oldroyd_b_channel_centreline():
             u[c].mean() / ubar,
             ref / ubar,
         )
+
+
+@pytest.mark.slow
+def test_newtonian_channel_viscosity_unbiased():
+    """Newtonian start-up at L/Δx = 20 against Morris et al. (1997)'s series with the consistent
+    viscous operator (`viscous_eta2=0`): centreline within 0.6 % of ū∞ at each of 10 saves to
+    t = L²/ν (then steady to 5e-5). Measured: max 0.33 %. With the default regularisation
+    η² = 0.01 h² the viscosity is ~1.5 % low at every resolution and the same run reaches
+    1.15 %, so the tolerance separates the two operators."""
+    res, p = _channel(20, 0.0, 1.0, viscous_eta2=0.0)
+    ubar = p["F"] * p["L"] ** 2 / (12 * p["nu0"])
+    for k in range(1, len(res.t)):
+        y, u = res.fields["y"][k], res.fields["vx"][k]
+        c = np.abs(y - p["L"] / 2) < 0.6 * p["dx"]
+        ref = newtonian_poiseuille(y[c], res.t[k], F=p["F"], L=p["L"], nu=p["nu0"])
+        err = abs(u[c].mean() - np.mean(ref)) / ubar
+        assert err < 0.006, (res.t[k], err)

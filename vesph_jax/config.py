@@ -76,6 +76,15 @@ class SolverConfig:
             "mirror" (v_g = −ṽ, Adami et al. 2012) or "free" (v_g,n = +ṽ_n: no viscous coupling
             normal to the wall) or "unilateral" (mirrored while the fluid approaches the wall,
             free while it leaves) [choice].
+        viscous_eta2: η²/h² of the Morris et al. (1997) viscous term, which divides by
+            r² + η² [choice: Morris's 0.01]. η² guards r → 0 (not needed for the cubic spline,
+            whose W'(r) ∝ r near 0 keeps W'(r) r / r² finite), but it scales with h, so at fixed
+            h/Δx it lowers the viscosity by a constant ~1.5 % (nearest neighbours: r²/(r² + η²)
+            = 0.978) that refinement does not remove: the Newtonian start-up channel stalls at a
+            1.2–1.7 % centreline error with it and reaches 0.5–0.9 % with 0
+            (`benchmarks/results/README.md`, session 5). 0 is the consistent operator; the
+            default stays 0.01 because the validation drop at Δx = 4e-4 clusters with 0 (min
+            pair 0.48 Δx against 0.54 Δx).
         constitutive: "tau" (exponential-Euler update of τ_p, spec §2) or "log" (the
             log-conformation update of Fattal & Kupferman, positive-definite by construction,
             spec §9) [choice].
@@ -123,6 +132,7 @@ class SolverConfig:
     wall_suction: bool = True
     wall_adhesion: bool = True
     wall_normal_ghost: str = "mirror"
+    viscous_eta2: float = 0.01
     wall_slip: bool = False
     constitutive: str = "tau"
     neighbour_format: str = "dense"

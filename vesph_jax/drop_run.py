@@ -55,6 +55,7 @@ SOLVER_CHOICES = {
     "wall_suction": bool,
     "wall_adhesion": bool,
     "wall_normal_ghost": str,
+    "viscous_eta2": float,
     "wall_slip": bool,
     "constitutive": str,
     "neighbour_format": str,
@@ -289,7 +290,7 @@ def run_drop(
         mon = Monitor(**{k: jnp.asarray(v) for k, v in rst["monitor"].items()})
         resume_arg = (st_start, mon, rst["saves_done"])
     writer = None
-    on_chunk = None
+    on_chunk = on_start = None
     if checkpoint is not None:
         from .integrator import SAVED_FIELDS
 
@@ -307,6 +308,10 @@ def run_drop(
             append=rst is not None,
         )
         on_chunk = writer.chunk
+
+        def on_start(st):
+            writer.set_first({k: getattr(st, k)[:nf] for k in SAVED_FIELDS})
+
     t0 = time.perf_counter()
     try:
         res = sim.simulate(
@@ -320,6 +325,7 @@ def run_drop(
             progress=progress,
             resume=resume_arg,
             on_chunk=on_chunk,
+            on_start=on_start,
         )
     except BaseException as e:
         if writer is not None:  # an interruption stays resumable; a detected failure does not

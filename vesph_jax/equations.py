@@ -554,9 +554,10 @@ def pass_two(
     """The momentum equation (spec §2) and the surface scan test.
 
     dv_i/dt = Σ_j m_j (σ_i/ρ_i² + σ_j/ρ_j²)·∇_i W_ij
-              + Σ_j m_j (μ_i+μ_j)/(ρ_iρ_j) (x_ij·∇_i W_ij)/(r_ij² + 0.01h²) v_ij + g,
+              + Σ_j m_j (μ_i+μ_j)/(ρ_iρ_j) (x_ij·∇_i W_ij)/(r_ij² + η²) v_ij + g,
     σ = −pI + τ_p; the second sum is Morris et al. (1997)'s Laplacian solvent viscosity with μ the
-    viscosity of that term [Pa·s] (η_s, plus η_p in the exact Newtonian limit λ₁ = 0).
+    viscosity of that term [Pa·s] (η_s, plus η_p in the exact Newtonian limit λ₁ = 0), and
+    η² = `cfg.viscous_eta2` h² (Morris's 0.01 h² by default; it biases the viscosity, see config).
     """
     n = mg.rho.shape[0]
     i, j = pr.i, pr.j
@@ -598,7 +599,8 @@ def pass_two(
         # particle on a fluid particle is kept only where it points away from the wall [choice]
         sgn = jnp.where(pr.dy >= 0, 1.0, -1.0)  # wall below i: +1, wall above i: -1
         fy = jnp.where((~pr.fj) & (fy * sgn < 0), 0.0, fy)
-    visc = (2.0 * mu) * pr.dwr / (mg.rho[i] * mg.rho[j] * (pr.r * pr.r + 0.01 * cfg.h * cfg.h))
+    eta2 = cfg.viscous_eta2 * cfg.h * cfg.h
+    visc = (2.0 * mu) * pr.dwr / (mg.rho[i] * mg.rho[j] * (pr.r * pr.r + eta2))
     if cfg.artificial_viscosity > 0:
         # Monaghan (1992) artificial viscosity for approaching pairs:
         # −Σ_j m_j Π_ij ∇_i W_ij, Π_ij = −α c h (v_ij·x_ij) / (ρ̄_ij (r² + 0.01h²)) when v_ij·x_ij < 0

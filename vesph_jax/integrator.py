@@ -625,6 +625,7 @@ class Simulator:
         max_reallocations: int = 8,
         resume: tuple | None = None,
         on_chunk: Callable | None = None,
+        on_start: Callable | None = None,
     ) -> RunResult:
         """Run `n_saves` save intervals in chunks; overflow → reallocate and redo the chunk.
 
@@ -633,7 +634,8 @@ class Simulator:
         saves_done)` continues from a chunk-end state (already initialised) with its monitor;
         the result then holds that state and the remaining saves. `on_chunk(state, monitor,
         mons, snaps, saves_done)` is called after each finished chunk (e.g. to write a restart
-        file), before `progress`.
+        file), before `progress`; `on_start(state)` once with the initialised start state (not
+        on resume).
         """
         cfg = self.cfg
         dtype = st0.x.dtype
@@ -654,8 +656,11 @@ class Simulator:
             timing["compile"] += time.perf_counter() - t0
             mon = initial_monitor(dtype)
             done = 0
+            if on_start is not None:
+                on_start(st)
         else:
             st, mon, done = resume
+        first = st  # the saved t0 snapshot: initialised, so it holds the surface flags
         start_done = done
         snaps_all: list = []
         mons_all: list = []
@@ -707,7 +712,7 @@ class Simulator:
                 progress(done, n_saves, float(st.t))
 
         nf = cfg.n_fluid
-        init = {k: np.asarray(getattr(st0, k)[:nf]) for k in SAVED_FIELDS}
+        init = {k: np.asarray(getattr(first, k)[:nf]) for k in SAVED_FIELDS}
         fields = {
             k: np.concatenate([init[k][None]] + [np.asarray(s[k]) for s in snaps_all])
             for k in SAVED_FIELDS

@@ -465,6 +465,12 @@ class ProgressFile:
         f.create_group("restart")
         f.flush()
 
+    def set_first(self, first) -> None:
+        """Replace the t0 row with the initialised state's fields (its surface flags); flush."""
+        for k, v in first.items():
+            self.f["particles"][k][0] = np.asarray(v)
+        self.f.flush()
+
     def chunk(self, st, mon, snaps, mons, done: int) -> None:
         """Append a finished chunk's saves and replace the restart state; flush."""
         from . import diagnostics
