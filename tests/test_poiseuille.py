@@ -6,7 +6,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from vesph_jax.analytic import newtonian_poiseuille, waters_king
+from vesph_jax.analytic import newtonian_poiseuille, startup_channel_fd, waters_king
 from vesph_jax.integrator import Simulator
 from vesph_jax.scenes.layer import PeriodicLayer
 from vesph_jax.timestep import stable_dt
@@ -22,6 +22,27 @@ def test_waters_king_series_values():
     for tt, val in ref.items():
         u = waters_king(0.5 * L, tt * lam, F=F, L=L, nu0=nu0, lam=lam, beta=1 / 9)
         assert abs(u / ubar - val) < 1e-3, (tt, u / ubar, val)
+
+
+@pytest.mark.parametrize("E,beta", [(1.0, 0.05), (0.25, 1 / 9), (0.0, 1.0)])
+def test_series_against_finite_differences(E, beta):
+    """The series (Waters–King; Morris for E = 0) against an independent 1D finite-difference
+    solution (`startup_channel_fd`, 200 cells): within 1e-3 ū∞ at five heights and six times up
+    to 10λ₁ of E = 0.25. This covers the strongly elastic E = 1, β = 0.05 case of the channel
+    benchmark, whose series values physics-spec §8 does not list (measured: 2e-5 ū∞)."""
+    L, rho, eta0, F = 0.01, 1000.0, 1.0, 1.2
+    nu0 = eta0 / rho
+    ubar = F * L * L / (12 * nu0)
+    lam = E * rho * L * L / eta0
+    t = np.array([0.5, 1, 2, 3, 5, 10]) * 0.25 * rho * L * L / eta0
+    y = np.array([0.1, 0.25, 0.5, 0.7, 0.9]) * L
+    fd = startup_channel_fd(y, t, F=F, L=L, rho=rho, eta0=eta0, lam=lam, beta=beta)
+    for n, tn in enumerate(t):
+        if E == 0:
+            ser = newtonian_poiseuille(y, tn, F=F, L=L, nu=nu0)
+        else:
+            ser = waters_king(y, tn, F=F, L=L, nu0=nu0, lam=lam, beta=beta)
+        np.testing.assert_allclose(fd[n], ser, rtol=0, atol=1e-3 * ubar, err_msg=f"t={tn}")
 
 
 def test_newtonian_limit_of_series():

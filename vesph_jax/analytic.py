@@ -36,6 +36,47 @@ def waters_king(y, t, *, F, L, nu0, lam, beta, terms=200):
     return u
 
 
+def startup_channel_fd(y, t_out, *, F, L, rho, eta0, lam, beta, cells=200):
+    """Start-up Oldroyd-B (or, with λ₁ = 0, Newtonian) channel flow by 1D finite differences: an
+    independent numerical reference for the series above (not a series, so it checks them).
+
+    ρ ∂u/∂t = ∂σ_xy/∂y + ρF, σ_xy = η_s ∂u/∂y + τ_xy, λ₁ ∂τ_xy/∂t = η_p ∂u/∂y − τ_xy (the xy
+    component of Oldroyd-B in unidirectional flow), u = 0 at y = 0 and L, from rest. u at cell
+    centres, τ_xy at faces (second order in space), explicit in time with the exact exponential
+    update of τ over a step; Δt = 0.2 min(Δy²/ν_s, Δy/c_s, λ₁), c_s = √(η_p/(ρλ₁)).
+    Returns u [m/s] at `y` (linear interpolation; `y` inside (0, L)) for each time in `t_out`
+    (ascending), shape (len(t_out), len(y)).
+    """
+    y = np.atleast_1d(np.asarray(y, float))
+    eta_s, eta_p = beta * eta0, (1 - beta) * eta0
+    if lam <= 0:
+        eta_s, eta_p = eta0, 0.0
+    dy = L / cells
+    yc = (np.arange(cells) + 0.5) * dy
+    u = np.zeros(cells)
+    tau = np.zeros(cells + 1)
+    limits = [dy * dy / (eta_s / rho)]
+    if lam > 0:
+        limits += [dy / np.sqrt(eta_p / (rho * lam)), lam]
+    dt = 0.2 * min(limits)
+    out = np.empty((len(t_out), y.size))
+    t = 0.0
+    for n, target in enumerate(t_out):
+        while t < target - 1e-15 * max(target, 1.0):
+            h = min(dt, target - t)
+            ug = np.concatenate([[-u[0]], u, [-u[-1]]])  # u = 0 on the walls
+            dudy = (ug[1:] - ug[:-1]) / dy
+            if lam > 0:
+                a = np.exp(-h / lam)
+                tau = tau * a + eta_p * dudy * (1 - a)
+            sig = eta_s * dudy + tau
+            u = u + h * ((sig[1:] - sig[:-1]) / (rho * dy) + F)
+            t += h
+        ue = np.concatenate([[0.0], u, [0.0]])
+        out[n] = np.interp(y, np.concatenate([[0.0], yc, [L]]), ue)
+    return out
+
+
 def newtonian_poiseuille(y, t, *, F, L, nu, terms=200):
     """Start-up Newtonian Poiseuille flow (Morris et al. 1997, eq. 22)."""
     y = np.asarray(y, float)
