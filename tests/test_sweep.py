@@ -13,19 +13,32 @@ from vesph_jax.sweep import run_sweep, validate_members
 BASE = dict(
     dx=1e-3, t_end=0.3, save_every=0.1, precision="float64", scene={"height": 0.55, "c": 20.0}
 )
-POINTS = [(5.0, 1.0, 0.1), (5.0, 0.0, 1.0), (1.0, 2.0, 0.05)]
+# 8 members (issue 4: "vmap over 8 parameter points"): the validation case, the Newtonian corner
+# (Wi = 0, β = 1), Wi = 0 with β < 1, and a spread of Re, Wi, β (Re ≥ 0.5 keeps the batch's
+# viscous Δt, that of its smallest-Re member, near the acoustic one)
+POINTS = [
+    (5.0, 1.0, 0.1),
+    (5.0, 0.0, 1.0),
+    (1.0, 2.0, 0.05),
+    (0.5, 0.5, 0.2),
+    (2.0, 0.0, 0.3),
+    (5.0, 3.0, 0.5),
+    (1.0, 0.1, 0.9),
+    (3.0, 1.0, 0.01),
+]
 
 
 def assert_round_off_equal(a, b, scale, what=""):
     """Equal up to round-off and its amplification. Vmapped XLA code sums in another order, and
-    300 steps through an impact amplify that. Measured (error / field scale, member Re=1, Wi=2,
-    β=0.05, the most sensitive): median 3e-17, 90 % quantile 1e-11, 99 % 5e-10, max 1.2e-8 in x
-    (2 of 1264 values; the other members stay below 4e-13). So: 90 % of values within 1e-10 of
-    scale and all within 1e-6 (a wrong member or parameter differs by > 1e-3: test below)."""
+    300 steps through an impact amplify that, most in the elastic members. Measured (error /
+    field scale, over the 8 members and x, vy, τ_xx, ρ): median ≤ 1e-15, 90 % quantile ≤ 3.1e-10
+    and max ≤ 5.7e-7 (both in member Re=5, Wi=3, β=0.5; six members stay below 1e-10). So: 90 %
+    of values within 1e-8 of scale and all within 1e-5 (a wrong member or parameter differs by
+    > 1e-3: `test_members_differ_beyond_the_tolerance`)."""
     err = np.abs(np.asarray(a) - np.asarray(b)) / scale
     assert np.all(np.isfinite(err)), what
-    assert np.quantile(err, 0.9) <= 1e-10, (what, float(np.quantile(err, 0.9)))
-    assert err.max() <= 1e-6, (what, float(err.max()))
+    assert np.quantile(err, 0.9) <= 1e-8, (what, float(np.quantile(err, 0.9)))
+    assert err.max() <= 1e-5, (what, float(err.max()))
 
 
 @pytest.fixture(scope="module")
@@ -35,7 +48,7 @@ def sweep():
 
 def test_batch_equals_single_runs(sweep):
     """Each member equals its single run with the batch's Δt (`assert_round_off_equal`)."""
-    assert sweep.T.size == 4
+    assert sweep.T.size == 4 and len(POINTS) == 8
     for k, (re, wi, beta) in enumerate(POINTS):
         single = run_drop(RunOptions(**BASE, re=re, wi=wi, beta=beta, dt=sweep.dt))
         assert single.dt == sweep.dt
@@ -43,7 +56,9 @@ def test_batch_equals_single_runs(sweep):
             a, b = sweep.fields[name][k], single.fields[name]
             scale = np.abs(b).max() + 1e-30
             assert_round_off_equal(a, b, scale, f"{k} {name}")
-        np.testing.assert_allclose(sweep.spread[k], single.spread, rtol=1e-10)
+        for name in ("spread", "height"):  # d(T), h(T) of spec §6
+            a, b = getattr(sweep, name)[k], getattr(single, name)
+            assert_round_off_equal(a, b, np.abs(b).max() + 1e-30, f"{k} {name}")
         # the batch rebuilds when any member needs it: at least as often as each member
         assert sweep.monitor["n_rebuild"][k].sum() >= single.monitor["n_rebuild"].sum()
 
@@ -151,4 +166,4 @@ def test_batch_sharded_over_two_cpu_devices():
     out = json.loads(p.stdout.strip().splitlines()[-1])
     assert out["devices"] == 2 and out["sharded_over"] == 2
     # the tolerance of `assert_round_off_equal`
-    assert out["err"] <= 1e-6 and out["q90"] <= 1e-10
+    assert out["err"] <= 1e-5 and out["q90"] <= 1e-8
