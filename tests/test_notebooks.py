@@ -17,6 +17,9 @@ COARSE = {
     "VESPH_NB_NRES": "20",
     "MPLBACKEND": "Agg",
 }
+# per notebook: the fit's twin observation needs only the impact and the spreading (T ≤ 0.8
+# with the notebook's start 0.1 d₀ above the wall), and its ~12 simulations dominate the suite
+PER_NOTEBOOK = {"inverse_fit": {"VESPH_NB_T_END": "0.8"}}
 
 
 def test_notebooks_exist():
@@ -34,7 +37,8 @@ def test_notebooks_exist():
 def test_notebook_executes(path, tmp_path, monkeypatch):
     import matplotlib.pyplot as plt
 
-    for k, v in {**COARSE, "VESPH_NB_OUT": str(tmp_path)}.items():
+    env = {**COARSE, **PER_NOTEBOOK.get(path.stem, {}), "VESPH_NB_OUT": str(tmp_path)}
+    for k, v in env.items():
         monkeypatch.setenv(k, v)
     monkeypatch.chdir(tmp_path)
     nb = json.loads(path.read_text())
