@@ -77,7 +77,7 @@ def _channel(nres, lam, beta, n_saves=10, **cfg_options):
 def test_oldroyd_b_channel_centreline():
     """E = 0.25, β = 1/9, L/Δx = 20: centreline within 4 % of ū∞ over t ≤ 10λ₁, 10 saves
     (measured: max 3.25 % at t = 3λ₁; benchmarks/channel_convergence.py, with 100 saves, finds
-    3.6 % at L/Δx = 20 and 1.3 % at 40)."""
+    3.8 % at L/Δx = 20 and 1.3 % at 40)."""
     lam = 0.25 * 1000 * 0.01**2 / 1.0
     res, p = _channel(20, lam, 1 / 9)
     ubar = p["F"] * p["L"] ** 2 / (12 * p["nu0"])
@@ -99,7 +99,7 @@ def test_newtonian_channel_viscosity_unbiased():
     """Newtonian start-up at L/Δx = 20 against Morris et al. (1997)'s series with the consistent
     viscous operator (`viscous_eta2=0`): centreline within 0.6 % of ū∞ at each of 10 saves to
     t = L²/ν (then steady to 5e-5). Measured: max 0.33 %. With the default regularisation
-    η² = 0.01 h² the viscosity is ~1.5 % low at every resolution and the same run reaches
+    η² = 0.01 h² the viscosity is ~1.2 % low at every resolution and the same run reaches
     1.15 %, so the tolerance separates the two operators."""
     res, p = _channel(20, 0.0, 1.0, viscous_eta2=0.0)
     ubar = p["F"] * p["L"] ** 2 / (12 * p["nu0"])

@@ -19,15 +19,12 @@ from __future__ import annotations
 
 import math
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from vesph_jax import integrator
 from vesph_jax.config import SolverConfig
 from vesph_jax.drop_run import DROP_SOLVER_DEFAULTS, RunOptions, choose_dt, simulator_for
-from vesph_jax.neighbours import list_positions, neighbour_fns
 from vesph_jax.scenes.drop import DropImpact
 from vesph_jax.state import make_state
 from vesph_jax.timestep import steps_per_interval
@@ -54,16 +51,6 @@ def _lattice_classes(fx, fy, dx, yc):
         )
 
     return lacks(four), lacks(eight)
-
-
-_EVAL = jax.jit(integrator.evaluate, static_argnums=3)
-
-
-def _initial_flags(cfg, st, prm):
-    """Surface flags of one evaluation at the initial state (the stored t = 0 state has none)."""
-    nbrs = neighbour_fns(cfg, st.n).allocate(list_positions(st.x, st.y, cfg))
-    rates = _EVAL(st, nbrs.idx, prm, cfg, jnp.zeros((), st.x.dtype))
-    return np.asarray(rates.surface)[: cfg.n_fluid]
 
 
 def _resting(noise):
@@ -106,7 +93,7 @@ def rest_lattice():
     scene, cfg, st, prm = _resting(0.0)
     fx, fy = np.asarray(st.x), np.asarray(st.y)
     lack4, lack8 = _lattice_classes(fx, fy, DX, scene.height * scene.d0)
-    return dict(lack4=lack4, lack8=lack8, flags0=_initial_flags(cfg, st, prm))
+    return dict(lack4=lack4, lack8=lack8)
 
 
 def test_resting_drop_is_an_exact_equilibrium(rest_lattice):
@@ -120,13 +107,20 @@ def test_resting_drop_is_an_exact_equilibrium(rest_lattice):
     assert np.abs(f["y"] - f["y"][0]).max() <= 1e-12 * DX
     assert np.abs(f["rho"] / scene.rho0 - 1.0).max() <= 1e-12
     assert float(res.monitor["min_pair"].min()) == pytest.approx(DX, rel=1e-12)
-    # surface flags: the spec §4 lattice-disc criterion at t = 0 (all 56 particles lacking one of
-    # their 4 axis neighbours, none with all 8), then the same set at every save
-    flags0, lack4, lack8 = rest_lattice["flags0"], rest_lattice["lack4"], rest_lattice["lack8"]
-    assert np.all(flags0[lack4]) and not np.any(flags0[~lack8])
-    assert int(flags0.sum()) == int(lack4.sum()) == 56
+    # surface flags: the spec §4 lattice-disc criterion at t = 0 (the saved t0 snapshot is the
+    # initialised state): every particle lacking one of its 4 axis neighbours (56 of them), none
+    # with all 8; the staircase corners (4 but not 8) may go either way, as in the spec's test
+    # (measured: none flagged here, but they sit within round-off of the scan test's threshold)
+    lack4, lack8 = rest_lattice["lack4"], rest_lattice["lack8"]
+    corner = lack8 & ~lack4
+    assert int(lack4.sum()) == 56
+    f0 = f["surface"][0] != 0
+    assert np.all(f0[lack4]) and not np.any(f0[~lack8])
+    # then the same set at every save (one compiled loop); against t0 (another compiled
+    # function) only the corners may differ
     surf = f["surface"][1:] != 0
-    assert np.all(surf == flags0[None]), "surface flags changed in a drop at exact rest"
+    assert np.all(surf == surf[:1]), "surface flags changed in a drop at exact rest"
+    assert np.all((surf[0] == f0) | corner)
 
 
 def test_resting_drop_with_velocity_noise(rest_lattice):
@@ -150,12 +144,12 @@ def test_resting_drop_with_velocity_noise(rest_lattice):
     # (lacking an axis neighbour) stays flagged and no interior particle (all 8) is ever flagged;
     # the staircase corners (4 but not 8 neighbours) may go either way (measured: 1 of them
     # flips once). The count stays within 56 + 4.
-    flags0, lack4, lack8 = rest_lattice["flags0"], rest_lattice["lack4"], rest_lattice["lack8"]
+    lack4, lack8 = rest_lattice["lack4"], rest_lattice["lack8"]
     surf = f["surface"][1:] != 0
     assert np.all(surf[:, lack4]), "a perimeter particle lost its surface flag"
     assert not np.any(surf[:, ~lack8]), "an interior particle was flagged"
-    assert surf.sum(1).max() <= flags0.sum() + 4
-    # speeds: below 0.01 c throughout (initial max |v| = 0.039 V = 3.1e-3 c), never above the
+    assert surf.sum(1).max() <= lack4.sum() + 4
+    # speeds: below 0.01 c throughout (max |v| = 0.039 V = 3.1e-3 c, monitor), never above the
     # initial maximum (nothing drives the flow), and damped: the last interval's max is 2.3e-3 V
     # at T = 0.5 (6 % of the start); 20 % leaves room
     v0max = float(np.hypot(f["vx"][0], f["vy"][0]).max())

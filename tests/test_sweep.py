@@ -31,10 +31,11 @@ POINTS = [
 def assert_round_off_equal(a, b, scale, what=""):
     """Equal up to round-off and its amplification. Vmapped XLA code sums in another order, and
     300 steps through an impact amplify that, most in the elastic members. Measured (error /
-    field scale, over the 8 members and x, vy, τ_xx, ρ): median ≤ 1e-15, 90 % quantile ≤ 3.1e-10
-    and max ≤ 5.7e-7 (both in member Re=5, Wi=3, β=0.5; six members stay below 1e-10). So: 90 %
-    of values within 1e-8 of scale and all within 1e-5 (a wrong member or parameter differs by
-    > 1e-3: `test_members_differ_beyond_the_tolerance`)."""
+    field scale, over the 8 members, all 4 saves including the identical t0, and x, vy, τ_xx,
+    ρ): median ≤ 1e-15, 90 % quantile ≤ 3.1e-10 and max ≤ 5.7e-7 (both in member Re=5, Wi=3,
+    β=0.5; six members stay below 1e-10). Applied to every saved field and to d(T), h(T): 90 %
+    of values within 1e-8 of scale and all within 1e-5 (members with other parameters differ
+    by > 1e-3: `test_members_differ_beyond_the_tolerance`)."""
     err = np.abs(np.asarray(a) - np.asarray(b)) / scale
     assert np.all(np.isfinite(err)), what
     assert np.quantile(err, 0.9) <= 1e-8, (what, float(np.quantile(err, 0.9)))
@@ -52,6 +53,11 @@ def test_batch_equals_single_runs(sweep):
     for k, (re, wi, beta) in enumerate(POINTS):
         single = run_drop(RunOptions(**BASE, re=re, wi=wi, beta=beta, dt=sweep.dt))
         assert single.dt == sweep.dt
+        # the t0 snapshot is the initialised state in both, surface flags included; staircase
+        # corners of the lattice sit within round-off of the scan test's threshold, so a few
+        # may differ between the vmapped and the single initialisation
+        f0b, f0s = sweep.fields["surface"][k][0], single.fields["surface"][0]
+        assert f0s.sum() > 0 and np.sum(f0b != f0s) <= 4
         for name in ("x", "y", "vx", "vy", "rho", "txx", "txy", "tyy"):
             a, b = sweep.fields[name][k], single.fields[name]
             scale = np.abs(b).max() + 1e-30
@@ -64,7 +70,8 @@ def test_batch_equals_single_runs(sweep):
 
 
 def test_members_differ_beyond_the_tolerance(sweep):
-    """The equality tests can fail: members with other parameters differ by far more than 1e-6."""
+    """The equality tests can fail: members with other parameters differ by far more than the
+    1e-5 of `assert_round_off_equal`."""
     for name in ("x", "vy"):
         f = sweep.fields[name]
         scale = np.abs(f).max()

@@ -4,6 +4,9 @@
   by a body force F from rest: Waters & King (1970), in the full-gap form of the spec.
 * Its Newtonian limit (Morris et al. 1997).
 * Homogeneous simple shear of an Oldroyd-B fluid from rest.
+
+And one numerical reference that does not share their derivation: the same start-up channel by
+1D finite differences (`startup_channel_fd`), which checks the series (tested to 2e-5 ū∞).
 """
 
 from __future__ import annotations
@@ -48,6 +51,11 @@ def startup_channel_fd(y, t_out, *, F, L, rho, eta0, lam, beta, cells=200):
     (ascending), shape (len(t_out), len(y)).
     """
     y = np.atleast_1d(np.asarray(y, float))
+    t_out = np.asarray(t_out, float)
+    if np.any(t_out < 0) or np.any(np.diff(t_out) < 0):
+        raise ValueError(f"t_out must be ascending and >= 0, got {t_out}")
+    if not 0 <= beta <= 1:
+        raise ValueError(f"beta must lie in [0, 1], got {beta}")
     eta_s, eta_p = beta * eta0, (1 - beta) * eta0
     if lam <= 0:
         eta_s, eta_p = eta0, 0.0
@@ -55,9 +63,11 @@ def startup_channel_fd(y, t_out, *, F, L, rho, eta0, lam, beta, cells=200):
     yc = (np.arange(cells) + 0.5) * dy
     u = np.zeros(cells)
     tau = np.zeros(cells + 1)
-    limits = [dy * dy / (eta_s / rho)]
+    limits = [dy * dy * rho / eta_s] if eta_s > 0 else []
     if lam > 0:
-        limits += [dy / np.sqrt(eta_p / (rho * lam)), lam]
+        limits.append(lam)
+        if eta_p > 0:
+            limits.append(dy / np.sqrt(eta_p / (rho * lam)))
     dt = 0.2 * min(limits)
     out = np.empty((len(t_out), y.size))
     t = 0.0

@@ -214,6 +214,7 @@ class BatchSimulator:
         init = jax.jit(jax.vmap(lambda s, nb, p: it.initialise(s, nb, p, cfg)))
         sts = jax.block_until_ready(init(sts0, nbrs, prms))
         timing["compile"] += time.perf_counter() - t0
+        sts_first = sts  # the saved t0 snapshot: initialised, so it holds the surface flags
         mons = stack([it.initial_monitor(dtype)] * b)
         sharding = self.sharding()
         if sharding is not None:  # members spread over the devices; jit follows the placement
@@ -261,7 +262,7 @@ class BatchSimulator:
         nf = cfg.n_fluid
         fields = {}
         for k in it.SAVED_FIELDS:
-            first = np.asarray(getattr(sts0, k)[:, :nf])[:, None]
+            first = np.asarray(getattr(sts_first, k)[:, :nf])[:, None]
             rest = [np.swapaxes(np.asarray(s[k]), 0, 1) for s in snaps_all]  # [B, n_int, nf]
             fields[k] = np.concatenate([first] + rest, axis=1)
         t = np.concatenate(

@@ -79,9 +79,10 @@ class SolverConfig:
         viscous_eta2: η²/h² of the Morris et al. (1997) viscous term, which divides by
             r² + η² [choice: Morris's 0.01]. η² guards r → 0 (not needed for the cubic spline,
             whose W'(r) ∝ r near 0 keeps W'(r) r / r² finite), but it scales with h, so at fixed
-            h/Δx it lowers the viscosity by a constant ~1.5 % (nearest neighbours: r²/(r² + η²)
-            = 0.978) that refinement does not remove: the Newtonian start-up channel stalls at a
-            1.2–1.7 % centreline error with it and reaches 0.5–0.9 % with 0
+            h/Δx it lowers the viscosity by a constant ~1.2 % that refinement does not remove
+            (r²/(r² + η²) = 0.978 for the nearest neighbours, 0.989 over the lattice; the steady
+            Newtonian channel runs 1.16 % fast): the start-up channel's centreline error is
+            4.4 / 2.2 / 1.7 % at L/Δx = 10 / 20 / 40 with it and 2.7 / 0.5 / 0.8 % with 0
             (`benchmarks/results/README.md`, session 5). 0 is the consistent operator; the
             default stays 0.01 because the validation drop at Δx = 4e-4 clusters with 0 (min
             pair 0.48 Δx against 0.54 Δx).
@@ -143,6 +144,8 @@ class SolverConfig:
                 raise ValueError(f"{key} must be one of {allowed}, got {getattr(self, key)!r}")
         if not self.dx > 0:
             raise ValueError(f"dx must be > 0, got {self.dx}")
+        if not self.viscous_eta2 >= 0:
+            raise ValueError(f"viscous_eta2 must be >= 0 (η²/h²), got {self.viscous_eta2}")
 
     @property
     def h(self) -> float:
