@@ -49,7 +49,6 @@ jax.config.update("jax_enable_x64", True)
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
-from vesph_jax import integrator  # noqa: E402
 from vesph_jax.config import SolverConfig  # noqa: E402
 from vesph_jax.drop_run import (  # noqa: E402
     DROP_SOLVER_DEFAULTS,
@@ -57,8 +56,7 @@ from vesph_jax.drop_run import (  # noqa: E402
     choose_dt,
     simulator_for,
 )
-from vesph_jax.neighbours import list_positions, neighbour_fns  # noqa: E402
-from vesph_jax.scenes.drop import DropImpact  # noqa: E402
+from vesph_jax.scenes.drop import DropImpact, lattice_neighbours  # noqa: E402
 from vesph_jax.state import make_state  # noqa: E402
 from vesph_jax.timestep import steps_per_interval  # noqa: E402
 
@@ -155,34 +153,6 @@ def rigid_drop(scene, t):
 # ------------------------------------------------------------------------------------------
 
 
-_EVAL = jax.jit(integrator.evaluate, static_argnums=3)
-
-
-def initial_rates(cfg, st, prm):
-    """One evaluation at the initial state (Δt = 0): its Rates (surface flags, ρ*)."""
-    nbrs = neighbour_fns(cfg, st.n).allocate(list_positions(st.x, st.y, cfg))
-    return _EVAL(st, nbrs.idx, prm, cfg, jnp.zeros((), st.x.dtype))
-
-
-def lattice_perimeter(fx, fy, dx, yc):
-    """Masks of the lattice particles lacking one of their 4 / one of their 8 neighbours."""
-    ii = np.round(fx / dx - 0.5).astype(int)
-    jj = np.round((fy - yc) / dx - 0.5).astype(int)
-    present = set(zip(ii.tolist(), jj.tolist(), strict=True))
-    four = [(1, 0), (-1, 0), (0, 1), (0, -1)]
-    eight = four + [(1, 1), (1, -1), (-1, 1), (-1, -1)]
-
-    def lacks(offs):
-        return np.array(
-            [
-                any((i + a, j + b) not in present for a, b in offs)
-                for i, j in zip(ii, jj, strict=True)
-            ]
-        )
-
-    return lacks(four), lacks(eight)
-
-
 def shape_metrics(x, y):
     """Aspect ratio √(λmax/λmin) of the position covariance and the convex-hull area [m²]."""
     from scipy.spatial import ConvexHull
@@ -193,14 +163,13 @@ def shape_metrics(x, y):
     return math.sqrt(lam[1] / lam[0]), float(hull.volume)  # 2-D hull "volume" is its area
 
 
-def measure(res, scene, cfg, flags0, *, fall=False):
+def measure(res, scene, cfg, *, fall=False):
     """Per-save series of a run (index 0 the initial state)."""
     f = res.fields
     t = res.t
     dx, nf = cfg.dx, cfg.n_fluid
     m = scene.rho0 * cfg.area
-    surf = f["surface"].astype(bool).copy()
-    surf[0] = flags0  # the stored initial state carries no flags (make_state); use evaluate's
+    surf = f["surface"].astype(bool)  # index 0: the initialised state's flags
     n_surf = surf.sum(axis=1)
     changes = np.concatenate([[0], (surf[1:] != surf[:-1]).sum(axis=1)])
     ever = np.any(surf != surf[0][None], axis=0)
@@ -261,15 +230,15 @@ def run_variant(setup, *, t_end_s, save_every_s, v_bound, dt_bound, fall):
     t0 = time.perf_counter()
     nsp, dt = steps_per_interval(save_every_s, dt_bound)
     n_saves = max(1, int(round(t_end_s / save_every_s)))
-    rates0 = initial_rates(cfg, st0, prm)
-    flags0 = np.asarray(rates0.surface)[: cfg.n_fluid]
     sim = simulator_for(cfg, st0.n)  # variants with the same config share compiled code
     res = sim.simulate(st0, prm, dt=dt, steps_per_save=nsp, n_saves=n_saves, v_bound=v_bound)
+    flags0 = res.fields["surface"][0] != 0  # the initialised t0 state's flags
     wall = time.perf_counter() - t0
-    out = measure(res, scene, cfg, flags0, fall=fall)
+    out = measure(res, scene, cfg, fall=fall)
     nf = cfg.n_fluid
     fx, fy = np.asarray(st0.x)[:nf], np.asarray(st0.y)[:nf]
-    lack4, lack8 = lattice_perimeter(fx, fy, cfg.dx, scene.height * scene.d0)
+    has4, has8 = lattice_neighbours(fx, fy, cfg.dx, scene.height * scene.d0)
+    lack4, lack8 = ~has4, ~has8
     surf = res.fields["surface"][1:] != 0
     flipped = np.any(surf != flags0[None], axis=0)
     out.update(

@@ -23,7 +23,7 @@ from vesph_jax import integrator
 from vesph_jax.config import SolverConfig
 from vesph_jax.neighbours import list_positions, neighbour_fns
 from vesph_jax.parameters import fluid_params
-from vesph_jax.scenes.drop import DropImpact
+from vesph_jax.scenes.drop import DropImpact, lattice_neighbours
 from vesph_jax.scenes.layer import PeriodicLayer
 from vesph_jax.state import make_state
 
@@ -40,19 +40,6 @@ def surface_flags(cfg, st, prm):
     assert not bool(nbrs.did_buffer_overflow)
     rates = _evaluate(st, nbrs.idx, prm, cfg)
     return np.asarray(rates.surface), rates
-
-
-def lattice_neighbour_counts(ii, jj, present):
-    """Per particle: has all 4 axis neighbours, has all 8 neighbours (integer lattice coords)."""
-    four = [(1, 0), (-1, 0), (0, 1), (0, -1)]
-    eight = four + [(1, 1), (1, -1), (-1, 1), (-1, -1)]
-
-    def has(offs):
-        return np.array(
-            [all((i + a, j + b) in present for a, b in offs) for i, j in zip(ii, jj, strict=True)]
-        )
-
-    return has(four), has(eight)
 
 
 @pytest.mark.parametrize("ratio", [25, 50, 80])
@@ -80,7 +67,7 @@ def test_lattice_disc(ratio):
     ii = np.round(fx / dx - 0.5).astype(int)
     jj = np.round(fy / dx - 0.5).astype(int)
     assert np.allclose((ii + 0.5) * dx, fx) and np.allclose((jj + 0.5) * dx, fy)
-    has4, has8 = lattice_neighbour_counts(ii, jj, set(zip(ii.tolist(), jj.tolist(), strict=True)))
+    has4, has8 = lattice_neighbours(fx, fy, dx)
     missed = np.nonzero(~has4 & (surf == 0))[0]
     false = np.nonzero(has8 & (surf != 0))[0]
     assert missed.size == 0, f"{missed.size} of {(~has4).sum()} boundary particles not flagged"

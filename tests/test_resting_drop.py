@@ -25,32 +25,13 @@ import pytest
 
 from vesph_jax.config import SolverConfig
 from vesph_jax.drop_run import DROP_SOLVER_DEFAULTS, RunOptions, choose_dt, simulator_for
-from vesph_jax.scenes.drop import DropImpact
+from vesph_jax.scenes.drop import DropImpact, lattice_neighbours
 from vesph_jax.state import make_state
 from vesph_jax.timestep import steps_per_interval
 
 DX = 1e-3
 VALIDATION = dict(re=5.0, wi=1.0, beta=0.1)
 SAVE_EVERY = 0.05  # save interval in d₀/V (37–40 steps)
-
-
-def _lattice_classes(fx, fy, dx, yc):
-    """Masks: lacks one of its 4 axis lattice neighbours / lacks one of its 8 neighbours."""
-    ii = np.round(fx / dx - 0.5).astype(int)
-    jj = np.round((fy - yc) / dx - 0.5).astype(int)
-    present = set(zip(ii.tolist(), jj.tolist(), strict=True))
-    four = [(1, 0), (-1, 0), (0, 1), (0, -1)]
-    eight = four + [(1, 1), (1, -1), (-1, 1), (-1, -1)]
-
-    def lacks(offs):
-        return np.array(
-            [
-                any((i + a, j + b) not in present for a, b in offs)
-                for i, j in zip(ii, jj, strict=True)
-            ]
-        )
-
-    return lacks(four), lacks(eight)
 
 
 def _resting(noise):
@@ -92,8 +73,8 @@ def _run(scene, cfg, st, prm, t_end):
 def rest_lattice():
     scene, cfg, st, prm = _resting(0.0)
     fx, fy = np.asarray(st.x), np.asarray(st.y)
-    lack4, lack8 = _lattice_classes(fx, fy, DX, scene.height * scene.d0)
-    return dict(lack4=lack4, lack8=lack8)
+    has4, has8 = lattice_neighbours(fx, fy, DX, scene.height * scene.d0)
+    return dict(lack4=~has4, lack8=~has8)
 
 
 def test_resting_drop_is_an_exact_equilibrium(rest_lattice):

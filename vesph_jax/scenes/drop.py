@@ -186,3 +186,24 @@ class DropImpact:
                 raise ValueError(f"{name} must be finite, got {val!r}")
             if not ok(val):
                 raise ValueError(f"{msg}, got {name} = {val!r}")
+
+
+def lattice_neighbours(x, y, dx: float, y_centre: float = 0.0):
+    """Which particles of a lattice-clipped drop (`DropImpact.lattice`, x = (i + ½)Δx) have all
+    4 axis neighbours and all 8 neighbours on the lattice: boolean masks (has4, has8).
+
+    The free-surface test of spec §4 on a lattice disc: particles lacking one of the 4 must be
+    flagged, those with all 8 must not; the staircase corners (4 but not 8) may go either way.
+    """
+    ii = np.round(np.asarray(x) / dx - 0.5).astype(int)
+    jj = np.round((np.asarray(y) - y_centre) / dx - 0.5).astype(int)
+    present = set(zip(ii.tolist(), jj.tolist(), strict=True))
+    four = [(1, 0), (-1, 0), (0, 1), (0, -1)]
+    eight = four + [(1, 1), (1, -1), (-1, 1), (-1, -1)]
+
+    def has(offs):
+        return np.array(
+            [all((i + a, j + b) in present for a, b in offs) for i, j in zip(ii, jj, strict=True)]
+        )
+
+    return has(four), has(eight)
