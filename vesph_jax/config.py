@@ -97,6 +97,14 @@ class SolverConfig:
             CPU, see `benchmarks/step_speed.py`) or "ordered_sparse" (jax-md `OrderedSparse`,
             each pair once, summed with two scatters; the fluid–wall pairs are cut out by a
             static window of `wall_pairs_per_particle`) [choice].
+        mirror_x: mirror symmetry about the plane x = 0 (issue 5: "a mirror-symmetry option for
+            symmetric impacts that halves the particles"). The state holds the particles of one
+            side only; the neighbour list holds them and their mirror images (x → −x, with v_x,
+            τ_xy and the other x-odd fields negated; `equations.list_size`), and the pair passes
+            compute the real particles' rows only. For scenes symmetric about x = 0 (no
+            x-gravity, symmetric initial state), such as the drop impact; needs the dense list,
+            a box symmetric about x = 0, and no periodicity in x. Results are the symmetric
+            solution, which a full run follows until round-off breaks its symmetry.
         n_wall: number of wall particles (they follow the fluid particles).
         wall_pairs_per_particle: static size of the fluid–wall pair window per wall particle
             (on an undisturbed lattice a top-layer wall particle has 10 fluid neighbours within 2h
@@ -137,6 +145,7 @@ class SolverConfig:
     wall_slip: bool = False
     constitutive: str = "tau"
     neighbour_format: str = "dense"
+    mirror_x: bool = False
 
     def __post_init__(self):
         for key, allowed in CHOICE_VALUES.items():
@@ -146,6 +155,19 @@ class SolverConfig:
             raise ValueError(f"dx must be > 0, got {self.dx}")
         if not self.viscous_eta2 >= 0:
             raise ValueError(f"viscous_eta2 must be >= 0 (η²/h²), got {self.viscous_eta2}")
+        if self.mirror_x:
+            if self.neighbour_format != "dense":
+                raise ValueError(
+                    "mirror_x needs neighbour_format='dense', got "
+                    f"neighbour_format={self.neighbour_format!r}"
+                )
+            if self.periodic_x:
+                raise ValueError("mirror_x cannot be combined with periodic_x")
+            if abs(self.origin[0] + 0.5 * self.box[0]) > 1e-9 * self.box[0]:
+                raise ValueError(
+                    "mirror_x needs a neighbour box symmetric about x = 0, got origin "
+                    f"x = {self.origin[0]} and width {self.box[0]}"
+                )
 
     @property
     def h(self) -> float:

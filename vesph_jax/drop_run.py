@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from . import diagnostics
+from . import diagnostics, symmetry
 
 if TYPE_CHECKING:
     from .scenes.drop import DropImpact
@@ -59,6 +59,7 @@ SOLVER_CHOICES = {
     "wall_slip": bool,
     "constitutive": str,
     "neighbour_format": str,
+    "mirror_x": bool,
 }
 #: Scene [choice] items settable with `--set KEY=VALUE` (DropImpact fields).
 SCENE_CHOICES = {
@@ -291,6 +292,9 @@ def run_drop(
         resume_arg = (st_start, mon, rst["saves_done"])
     writer = None
     on_chunk = on_start = None
+    # with mirror symmetry the run holds one half; files, diagnostics and plots see the whole
+    # drop (the real particles, then their images: symmetry.unfold)
+    whole = symmetry.unfold if cfg.mirror_x else (lambda f: f)
     if checkpoint is not None:
         from .integrator import SAVED_FIELDS
 
@@ -303,14 +307,16 @@ def run_drop(
             dt=dt,
             steps_per_save=nsp,
             n_saves=n_saves,
-            first={k: getattr(st0, k)[:nf] for k in SAVED_FIELDS},
+            first=whole({k: np.asarray(getattr(st0, k)[:nf]) for k in SAVED_FIELDS}),
             t0=float(st0.t),
             append=rst is not None,
         )
-        on_chunk = writer.chunk
+
+        def on_chunk(st, mon, snaps, mons, done):
+            writer.chunk(st, mon, whole(snaps), mons, done)
 
         def on_start(st):
-            writer.set_first({k: getattr(st, k)[:nf] for k in SAVED_FIELDS})
+            writer.set_first(whole({k: np.asarray(getattr(st, k)[:nf]) for k in SAVED_FIELDS}))
 
     t0 = time.perf_counter()
     try:
@@ -335,6 +341,7 @@ def run_drop(
         raise
     if writer is not None:
         writer.close()
+    res = res._replace(fields=whole(res.fields))
     if rst is not None:  # the saves before the interruption come from the file
         fields = {k: np.concatenate([rst["particles"][k], res.fields[k][1:]]) for k in res.fields}
         monitor = {k: np.concatenate([rst["monitor_rows"][k], res.monitor[k]]) for k in res.monitor}

@@ -65,6 +65,11 @@ class Pairs(NamedTuple):
     gx: jnp.ndarray  # ∂W_ij/∂x_i (0 where not valid)
     gy: jnp.ndarray
     dwr: jnp.ndarray  # W'(r) r = (x_i − x_j)·∇_i W_ij
+    # mirror symmetry (`SolverConfig.mirror_x`): ±1 per pair, −1 where that side is the mirror
+    # image (x → −x) of particle i (or j); the gathers of x-odd fields (v_x, τ_xy, n_x, …)
+    # multiply by it (`_odd`). None where that side is never a mirror image.
+    mi: jnp.ndarray | None = None
+    mj: jnp.ndarray | None = None
 
 
 def pair_geometry(x, y, idx, cfg: SolverConfig) -> Pairs:
@@ -82,7 +87,7 @@ def dense_pairs(x, y, idx, cfg: SolverConfig) -> Pairs:
     """
     nf = cfg.n_fluid
     rows = jnp.arange(nf, dtype=idx.dtype)[:, None]
-    return _geometry(x, y, rows, idx[:nf], cfg)
+    return _geometry(x, y, rows, idx[:nf], cfg, mirrored="j")
 
 
 def dense_wall_pairs(x, y, idx, cfg: SolverConfig):
@@ -97,16 +102,42 @@ def dense_wall_pairs(x, y, idx, cfg: SolverConfig):
     nf, n = cfg.n_fluid, x.shape[0]
     kw = min(idx.shape[1], cfg.wall_row_slots)
     rows = jnp.arange(nf, n, dtype=idx.dtype)[:, None]
-    ok = ~jnp.any(idx[nf:, kw:] < n)
-    return _geometry(x, y, idx[nf:, :kw], rows, cfg), ok
+    # with mirror images the list has 2N rows; the wall rows of the real particles are nf … N−1
+    ok = ~jnp.any(idx[nf:n, kw:] < list_size(n, cfg))
+    return _geometry(x, y, idx[nf:n, :kw], rows, cfg, mirrored="i"), ok
 
 
-def _geometry(x, y, raw_i, raw_j, cfg: SolverConfig) -> Pairs:
+def list_size(n: int, cfg: SolverConfig) -> int:
+    """Number of points in the neighbour list (its padding index): N, or 2N with the mirror
+    images of `SolverConfig.mirror_x` (indices N … 2N−1 are the images of 0 … N−1)."""
+    return 2 * n if cfg.mirror_x else n
+
+
+def _odd(a, idx, sign):
+    """Gather of a field that changes sign under the mirror x → −x (v_x, τ_xy, n_x, ∂/∂x …)."""
+    g = a[idx]
+    return g if sign is None else g * sign
+
+
+def _geometry(x, y, raw_i, raw_j, cfg: SolverConfig, mirrored: str | None = None) -> Pairs:
     n = x.shape[0]
-    exists = (raw_i < n) & (raw_j < n)
+    n_idx = list_size(n, cfg)
+    exists = (raw_i < n_idx) & (raw_j < n_idx)
+    mi = mj = None
+    if cfg.mirror_x and mirrored is not None:
+        # index k ≥ N is the mirror image of particle k − N: same fields, x and the x-odd
+        # fields negated (the plane x = 0; spec §6's drop is centred on it)
+        raw = raw_j if mirrored == "j" else raw_i
+        image = raw >= n
+        src = jnp.where(image, raw - n, raw)
+        sign = jnp.where(image, -1.0, 1.0).astype(x.dtype)
+        if mirrored == "j":
+            raw_j, mj = src, sign
+        else:
+            raw_i, mi = src, sign
     i = jnp.minimum(raw_i, n - 1)
     j = jnp.minimum(raw_j, n - 1)
-    dx = x[i] - x[j]
+    dx = _odd(x, i, mi) - _odd(x, j, mj)
     dy = y[i] - y[j]
     if cfg.periodic_x:
         lx = cfg.box[0]
@@ -133,6 +164,8 @@ def _geometry(x, y, raw_i, raw_j, cfg: SolverConfig) -> Pairs:
         gx=f * dx,
         gy=f * dy,
         dwr=dw * r,
+        mi=mi,
+        mj=mj,
     )
 
 
@@ -216,7 +249,7 @@ def wall_velocity(wp: Pairs, vx, vy, cfg: SolverConfig) -> WallVelocity:
     """
     n = vx.shape[0]
     # wall pairs: i fluid, j wall: sums go to j
-    cols = [wp.w, vx[wp.i] * wp.w, vy[wp.i] * wp.w]
+    cols = [wp.w, _odd(vx, wp.i, wp.mi) * wp.w, vy[wp.i] * wp.w]
     if cfg.wall_normal_ghost == "unilateral":
         cols.append(-wp.dy * wp.w)  # (y_w − y_f) W_wf: which side of the wall the fluid is on
     s = _reduce(wp, n, None, cols)
@@ -274,7 +307,7 @@ def wall_pressure(
     ghyd = prm.gx * (-wp.dx) + prm.gy * (-wp.dy)  # g·(x_w − x_f), x_w = x_j, x_f = x_i
     cols = [(p[i] + rho[i] * ghyd) * wp.w]
     if cfg.wall_stress == "shepard":
-        cols += [txx[i] * wp.w, txy[i] * wp.w, tyy[i] * wp.w]
+        cols += [txx[i] * wp.w, _odd(txy, i, wp.mi) * wp.w, tyy[i] * wp.w]
     s = _reduce(wp, n, None, cols)
     den = jnp.where(wv.near, wv.wsum, 1.0)
 
@@ -343,11 +376,11 @@ def pass_one(
     vol = jnp.where(is_fluid, m / rho, cfg.area)  # V_w = Δx² (spec §3)
     i, j, w, gx, gy, dx, dy = pr.i, pr.j, pr.w, pr.gx, pr.gy, pr.dx, pr.dy
     vi, vj = vol[i], vol[j]
-    dvx = vx[i] - vx[j]
+    dvx = _odd(vx, i, pr.mi) - _odd(vx, j, pr.mj)
     dvy = vy[i] - vy[j]
     if cfg.wall_continuity == "wall":
         # the wall's own velocity (0) in the continuity equation (Adami et al. 2012)
-        cvx = jnp.where(pr.fj, dvx, vx[i])
+        cvx = jnp.where(pr.fj, dvx, _odd(vx, i, pr.mi))
         cvy = jnp.where(pr.fj, dvy, vy[i])
         cont = m * (cvx * gx + cvy * gy)
     else:
@@ -565,7 +598,7 @@ def pass_two(
     is_fluid = jnp.arange(n) < cfg.n_fluid
     vol = jnp.where(is_fluid, m / mg.rho, cfg.area)  # V_w = Δx² (spec §3), as in pass 1
     gx, gy = pr.gx, pr.gy
-    dvx = mg.vx[i] - mg.vx[j]  # v_i − v_j (ghost velocity for a wall j)
+    dvx = _odd(mg.vx, i, pr.mi) - _odd(mg.vx, j, pr.mj)  # v_i − v_j (ghost v for a wall j)
     dvy = mg.vy[i] - mg.vy[j]
     vi, vj = vol[i], vol[j]
     rho2 = mg.rho * mg.rho
@@ -582,7 +615,7 @@ def pass_two(
     per_particle = jax.lax.optimization_barrier(per_particle)
     sxx, sxy, syy = per_particle[:3]
     axx = sxx[i] + sxx[j]
-    axy = sxy[i] + sxy[j]
+    axy = _odd(sxy, i, pr.mi) + _odd(sxy, j, pr.mj)
     ayy = syy[i] + syy[j]
     if cfg.artificial_stress:
         rxx, rxy, ryy = per_particle[3:6]
@@ -590,7 +623,7 @@ def pass_two(
         q = pr.w / wdx
         fn = q * q * q * q if cfg.art_n == 4.0 else q**cfg.art_n
         axx = axx + fn * (rxx[i] + rxx[j])
-        axy = axy + fn * (rxy[i] + rxy[j])
+        axy = axy + fn * (_odd(rxy, i, pr.mi) + _odd(rxy, j, pr.mj))
         ayy = ayy + fn * (ryy[i] + ryy[j])
     fx = axx * gx + axy * gy
     fy = axy * gx + ayy * gy
@@ -636,14 +669,14 @@ def pass_two(
             return (hit & scan & pr.valid).astype(pr.w.dtype)
 
         nx, ny = per_particle[-2:]
-        occ_i = occupied(-pr.dx, -pr.dy, nx[i], ny[i], nrm.scan[i])
-        occ_j = occupied(pr.dx, pr.dy, nx[j], ny[j], nrm.scan[j])
+        occ_i = occupied(-pr.dx, -pr.dy, _odd(nx, i, pr.mi), ny[i], nrm.scan[i])
+        occ_j = occupied(pr.dx, pr.dy, _odd(nx, j, pr.mj), ny[j], nrm.scan[j])
         vv = pr.valid.astype(pr.w.dtype)
         cols_i += [occ_i, surface_prev[j] * vv]
         cols_j += [occ_j, surface_prev[i] * vv]
     if need_gradients:
-        for a in (mg.rho, mg.txx, mg.txy, mg.tyy):
-            d = a[j] - a[i]
+        for a, odd in ((mg.rho, False), (mg.txx, False), (mg.txy, True), (mg.tyy, False)):
+            d = _odd(a, j, pr.mj) - _odd(a, i, pr.mi) if odd else a[j] - a[i]
             cols_i += [vj * d * gx, vj * d * gy]
             cols_j += [vi * d * gx, vi * d * gy]
     s = _reduce(pr, n, cols_i, cols_j)

@@ -189,7 +189,8 @@ def shift(st: ParticleState, rates: Rates, prm: FluidParams, cfg: SolverConfig, 
     vx, vy = st.vx, st.vy
     if cfg.shift_velocity == "relative":
         nf = cfg.n_fluid
-        mvx = jnp.sum(jnp.where(fluid, vx, 0.0)) / nf
+        # the mean over the represented system: with mirror images the mean v_x is 0
+        mvx = 0.0 if cfg.mirror_x else jnp.sum(jnp.where(fluid, vx, 0.0)) / nf
         mvy = jnp.sum(jnp.where(fluid, vy, 0.0)) / nf
         speed = _safe_norm(vx - mvx, vy - mvy)
     else:

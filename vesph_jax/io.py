@@ -443,7 +443,7 @@ class ProgressFile:
         f.attrs["n_save_total"] = int(n_saves) + 1
         f.attrs["d0"] = float(scene.d0)
         gp = f.create_group("particles")
-        nf = cfg.n_fluid
+        nf = int(np.asarray(first["x"]).shape[-1])  # 2 n_fluid with mirror images (unfolded)
         for k, v in first.items():
             v = np.asarray(v)
             gp.create_dataset(k, data=v[None], maxshape=(None, nf), chunks=(1, nf))

@@ -27,9 +27,15 @@ def neighbour_fns(cfg: SolverConfig, n: int):
     displacement, _ = space.periodic(box)
     nf = cfg.n_fluid
 
+    n_real = n
+
     def mask_wall_pairs(idx):
-        row = jnp.arange(idx.shape[0])[:, None]
-        wall_wall = (row >= nf) & (idx >= nf) & (idx < idx.shape[0])
+        n_pts = idx.shape[0]  # 2N with mirror images (k ≥ N: the image of k − N)
+        row = jnp.arange(n_pts)[:, None]
+        if cfg.mirror_x:
+            wall_wall = ((row % n_real) >= nf) & ((idx % n_real) >= nf) & (idx < n_pts)
+        else:
+            wall_wall = (row >= nf) & (idx >= nf) & (idx < n_pts)
         # int32 as jax-md's own buffers: without a cell list (small boxes) its candidates are
         # int64 under x64, which its pruning scatters into int32 (a FutureWarning, later an error)
         return jnp.where(wall_wall, idx.shape[0], idx).astype(jnp.int32)
@@ -46,7 +52,11 @@ def neighbour_fns(cfg: SolverConfig, n: int):
 
 
 def list_positions(x, y, cfg: SolverConfig):
-    """(N, 2) positions in the neighbour box frame [0, Lx) × [0, Ly)."""
+    """(N, 2) positions in the neighbour box frame [0, Lx) × [0, Ly); (2N, 2) with the mirror
+    images (−x, y) after the particles when `cfg.mirror_x`."""
+    if cfg.mirror_x:
+        x = jnp.concatenate([x, -x])
+        y = jnp.concatenate([y, y])
     px = x - cfg.origin[0]
     if cfg.periodic_x:
         px = jnp.mod(px, cfg.box[0])

@@ -115,10 +115,18 @@ class DropImpact:
         return (x0, y0), (x1 - x0, y1 - y0)
 
     def build(self, dtype, **cfg_options) -> tuple[SolverConfig, ParticleState]:
-        """Static configuration and initial state (uniform velocity −V, ρ = ρ₀, τ = 0)."""
+        """Static configuration and initial state (uniform velocity −V, ρ = ρ₀, τ = 0).
+
+        With `mirror_x=True` among the solver options the state holds the particles with x > 0
+        only (the lattice has none on x = 0), and their mirror images stand for the others
+        (`SolverConfig.mirror_x`).
+        """
         from ..state import make_state
 
         (fx, fy), (wx, wy) = self.lattice()
+        if cfg_options.get("mirror_x", False):
+            fx, fy = fx[fx > 0], fy[fx > 0]
+            wx, wy = wx[wx > 0], wy[wx > 0]
         origin, size = self.box()
         cfg = SolverConfig(
             dx=self.dx,
