@@ -94,8 +94,14 @@ def drop_case(dx, dtype, steps, warm_steps, repeats, parts=True, solver=None, fm
     t_full, (s_end, nb_end, n_rebuild) = _median_time(full, (st, nbrs, steps), repeats)
     overflow = bool(nb_end.did_buffer_overflow)
 
+    # with mirror images the state holds half of the drop; the represented drop has twice its
+    # fluid particles (throughput per computed and per represented particle both reported)
+    represented = cfg.n_fluid * (2 if cfg.mirror_x else 1)
     result = {
-        "case": "drop step",
+        "case": "drop step (mirror symmetry)" if cfg.mirror_x else "drop step",
+        "mirror_x": cfg.mirror_x,
+        "n_fluid_represented": represented,
+        "represented_fluid_particle_steps_per_s": represented * steps / t_full,
         "format": cfg.neighbour_format,
         "dx": dx,
         "dtype": jnp.dtype(dtype).name,
@@ -358,6 +364,12 @@ def main(argv=None):
     ap.add_argument("--batch-modes", nargs="+", default=["vmap", "map"], choices=["vmap", "map"])
     ap.add_argument("--no-write", action="store_true")
     ap.add_argument(
+        "--mirror",
+        action="store_true",
+        help="also time the dense drop step with mirror symmetry (mirror_x: half the particles "
+        "computed), side by side with the full one",
+    )
+    ap.add_argument(
         "--formats",
         nargs="+",
         default=["dense", "ordered_sparse"],
@@ -390,6 +402,27 @@ def main(argv=None):
                     flush=True,
                 )
                 for k, v in d["parts_ms"].items():
+                    print(f"    {k:42s} {v:7.3f} ms", flush=True)
+            if args.mirror and "dense" in args.formats:
+                dm = drop_case(
+                    dx, dtype, args.steps, args.warm_steps, args.repeats, solver={"mirror_x": True}
+                )
+                b = next(b for d, b in per_format if d["format"] == "dense")
+                dm["ratio_to_limit"] = (
+                    dm["represented_fluid_particle_steps_per_s"] / b["particle_steps_per_s"]
+                )
+                dm.pop("_state")
+                results.append(dm)
+                print(
+                    f"{prec} dx={dx:g} dense, mirror_x: drop step {dm['step_ms']:.2f} ms "
+                    f"({dm['fluid_particle_steps_per_s'] / 1e3:.0f} k computed and "
+                    f"{dm['represented_fluid_particle_steps_per_s'] / 1e3:.0f} k represented "
+                    f"fluid-particle-steps/s, N_f={dm['n_fluid']} of {dm['n_fluid_represented']}, "
+                    f"N_w={dm['n_wall']}, {dm['rebuilds_in_timed_steps']} rebuilds, compile "
+                    f"{dm['compile_s']:.1f} s); represented / bare {dm['ratio_to_limit']:.2f}",
+                    flush=True,
+                )
+                for k, v in dm["parts_ms"].items():
                     print(f"    {k:42s} {v:7.3f} ms", flush=True)
             best_bare = max(b["particle_steps_per_s"] for _, b in per_format)
             for d, _ in per_format:

@@ -265,6 +265,10 @@ class BatchSimulator:
             first = np.asarray(getattr(sts_first, k)[:, :nf])[:, None]
             rest = [np.swapaxes(np.asarray(s[k]), 0, 1) for s in snaps_all]  # [B, n_int, nf]
             fields[k] = np.concatenate([first] + rest, axis=1)
+        if cfg.mirror_x:  # the whole drop: real particles, then their images
+            from .symmetry import unfold
+
+            fields = unfold(fields)
         t = np.concatenate(
             [[float(np.asarray(sts0.t)[0])]] + [np.asarray(s["t"])[:, 0] for s in snaps_all]
         )

@@ -1,0 +1,109 @@
+"""Mirror symmetry about x = 0 (`SolverConfig.mirror_x`): a half drop with mirror images gives
+the full drop's solution (which is symmetric to round-off: tests/test_drop.py), unfolded in the
+outputs; bad combinations are refused."""
+
+from __future__ import annotations
+
+import h5py
+import numpy as np
+import pytest
+
+from vesph_jax.config import SolverConfig
+from vesph_jax.drop_run import RunOptions, run_drop
+from vesph_jax.symmetry import unfold
+
+# small drop touching the wall almost at once (as tests/test_drop.py), drop defaults of `vesph run`
+SCENE = dict(wall_half_width=1.2, height=0.56, top=2.0)
+
+
+def _opts(mirror: bool) -> RunOptions:
+    return RunOptions(
+        re=5,
+        wi=1,
+        beta=0.1,
+        dx=1e-3,
+        t_end=0.3,
+        save_every=0.05,
+        precision="float64",
+        scene=SCENE,
+        solver={"mirror_x": mirror},
+    )
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    out = tmp_path_factory.mktemp("mirror") / "half.h5"
+    full = run_drop(_opts(False))
+    half = run_drop(_opts(True), checkpoint=str(out))
+    return full, half, out
+
+
+def _order(x, y, dx):
+    return np.lexsort((np.round(x / dx, 3), np.round(y / dx, 3)))
+
+
+def test_half_drop_equals_full_drop(runs):
+    full, half, _ = runs
+    cf, ch = full.solver_config, half.solver_config
+    assert ch.mirror_x and not cf.mirror_x
+    assert 2 * ch.n_fluid == cf.n_fluid and 2 * ch.n_wall == cf.n_wall
+    assert full.n_steps == half.n_steps > 0
+    # the drop has reached the wall and spread within the window
+    assert full.spread[-1] > full.spread[0] + 0.05
+    # unfolded: the half run's files and diagnostics see the whole drop
+    assert half.fields["x"].shape == full.fields["x"].shape
+    np.testing.assert_allclose(half.spread, full.spread, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(half.height, full.height, rtol=0, atol=1e-9)
+    dx = 1e-3
+    of = _order(full.fields["x"][0], full.fields["y"][0], dx)
+    oh = _order(half.fields["x"][0], half.fields["y"][0], dx)
+    for k in ("x", "y", "vx", "vy", "rho", "txx", "txy", "tyy", "surface"):
+        a, b = full.fields[k][:, of], half.fields[k][:, oh]
+        scale = max(np.abs(a).max(), 1e-30)
+        assert np.abs(a - b).max() <= 1e-9 * scale, k
+    # the x-odd fields are not trivially zero, so the comparison above tests their parity
+    for k in ("vx", "txy"):
+        assert np.abs(full.fields[k][-1]).max() > 1e-3 * np.abs(full.fields["vy"][-1]).max(), k
+
+
+def test_half_drop_file_holds_the_whole_drop(runs):
+    full, half, path = runs
+    with h5py.File(path) as f:
+        assert f["particles/x"].shape == full.fields["x"].shape
+        assert f["particles/id"].shape == (full.fields["x"].shape[1],)
+        np.testing.assert_allclose(f["series/spread"][:], half.spread, atol=1e-12)
+
+
+def test_unfold_parity():
+    f = {"x": np.array([[1.0, 2.0]]), "vx": np.array([[3.0, 4.0]]), "txy": np.array([[5.0, 6.0]])}
+    f.update(y=f["x"] + 10, txx=f["txy"] + 1, t=np.array([0.5]))
+    u = unfold(f)
+    np.testing.assert_array_equal(u["x"], [[1, 2, -1, -2]])
+    np.testing.assert_array_equal(u["vx"], [[3, 4, -3, -4]])
+    np.testing.assert_array_equal(u["txy"], [[5, 6, -5, -6]])
+    np.testing.assert_array_equal(u["y"], [[11, 12, 11, 12]])
+    np.testing.assert_array_equal(u["txx"], [[6, 7, 6, 7]])
+    np.testing.assert_array_equal(u["t"], [0.5])
+
+
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        (dict(neighbour_format="ordered_sparse"), "neighbour_format='dense'"),
+        (dict(periodic_x=True), "periodic_x"),
+        (dict(origin=(-0.01, 0.0)), "symmetric about x = 0"),
+    ],
+)
+def test_mirror_refuses_what_it_cannot_do(kw, match):
+    base = dict(dx=1e-3, n_fluid=10, n_wall=4, box=(0.04, 0.02), origin=(-0.02, 0.0))
+    base.update(kw)
+    with pytest.raises(ValueError, match=match):
+        SolverConfig(mirror_x=True, **base)
+    SolverConfig(mirror_x=False, **base)  # the same without the mirror is fine
+
+
+def test_mirror_key_on_the_command_line():
+    from vesph_jax.cli import parse_settings
+
+    _, solver, _ = parse_settings(["mirror_x=true"])
+    assert solver == {"mirror_x": True}
