@@ -11,11 +11,14 @@ float64, T to 8):
 
 then
 
-    python benchmarks/paper_sweeps.py beta_sweep_dx8e-4.h5 wi_sweep_dx8e-4.h5 \\
+    python benchmarks/paper_sweeps.py --beta beta_sweep_dx8e-4.h5 --wi wi_sweep_dx8e-4.h5 \\
         --out benchmarks/results/paper_sweeps_dx8e-4
 
 writes PREFIX.json (h_max, d_max, d_min of every member, the paper's values, the commands and
 wall times) and PREFIX.png (h_max against β and against Wi, the paper's β values marked).
+`--beta` and `--wi` take several files (sweeps split into groups of members that share a Δt,
+e.g. at Δx = 4e-4 where β = 0.4's viscous limit would set a 6× smaller Δt for every member);
+their members are merged, and `--wi` may be left out.
 """
 
 from __future__ import annotations
@@ -47,20 +50,32 @@ def read(path):
     return out
 
 
+def merge(paths):
+    """Members of several sweep files (each with its own Δt, steps and timing) as one sweep."""
+    parts = [read(p) for p in paths]
+    members = {k: sum((q["members"][k] for q in parts), []) for k in parts[0]["members"]}
+    return {"files": parts, "members": members}
+
+
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("beta_sweep")
-    ap.add_argument("wi_sweep")
+    ap.add_argument("--beta", nargs="+", required=True, help="β-sweep file(s) (Wi = 1)")
+    ap.add_argument("--wi", nargs="*", default=[], help="Wi-sweep file(s)")
     ap.add_argument("--out", required=True)
+    ap.add_argument("--dx", type=float, default=8e-4, help="Δx of the runs [m] (labels)")
     a = ap.parse_args()
-    b, w = read(a.beta_sweep), read(a.wi_sweep)
+    b = merge(a.beta)
+    w = merge(a.wi) if a.wi else None
     rows = []
-    for beta, h in zip(b["members"]["beta"], b["members"]["h_max"], strict=True):
+    order = np.argsort(b["members"]["beta"])
+    for k in order:
+        beta, h = b["members"]["beta"][k], b["members"]["h_max"][k]
         ref = PAPER_BETA.get(round(beta, 6))
         rows.append(
             {
                 "beta": beta,
                 "h_max": h,
+                "d_max": b["members"]["spread_max"][k],
                 "paper": ref,
                 "rel_diff": None if not ref else (h - ref) / ref,
             }
@@ -74,25 +89,32 @@ def main():
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(1, 2, figsize=(11, 4))
-    bb = np.array(b["members"]["beta"])
-    ax[0].plot(bb, b["members"]["h_max"], "o-", label="vesph_jax, dx = 8e-4 m")
+    fig, ax = plt.subplots(1, 2 if w else 1, figsize=(11 if w else 5.5, 4), squeeze=False)
+    ax = ax[0]
+    ax[0].plot(
+        [r["beta"] for r in rows],
+        [r["h_max"] for r in rows],
+        "o-",
+        label=f"vesph_jax, dx = {a.dx:g} m",
+    )
     ax[0].plot(list(PAPER_BETA), list(PAPER_BETA.values()), "ks", mfc="none", label="paper")
     ax[0].set_xlabel("beta")
     ax[0].set_ylabel("h_max / d0")
     ax[0].set_title("Re = 0.2, Wi = 1")
     ax[0].legend()
-    wm = w["members"]
-    for beta in sorted(set(wm["beta"])):
-        k = [i for i, v in enumerate(wm["beta"]) if v == beta]
-        ax[1].semilogx(
-            np.array(wm["wi"])[k], np.array(wm["h_max"])[k], "o-", label=f"beta = {beta:g}"
-        )
-    ax[1].axhline(0.5 * 8e-4 / 0.02, color="0.6", ls=":", label="bounce threshold")
-    ax[1].set_xlabel("Wi")
-    ax[1].set_ylabel("h_max / d0")
-    ax[1].set_title("Re = 0.2: h_max against Wi (cf. paper Fig. 7)")
-    ax[1].legend(fontsize=8)
+    if w:
+        wm = w["members"]
+        for beta in sorted(set(wm["beta"])):
+            k = [i for i, v in enumerate(wm["beta"]) if v == beta]
+            kk = np.array(k)[np.argsort(np.array(wm["wi"])[k])]
+            ax[1].semilogx(
+                np.array(wm["wi"])[kk], np.array(wm["h_max"])[kk], "o-", label=f"beta = {beta:g}"
+            )
+        ax[1].axhline(0.5 * a.dx / 0.02, color="0.6", ls=":", label="bounce threshold")
+        ax[1].set_xlabel("Wi")
+        ax[1].set_ylabel("h_max / d0")
+        ax[1].set_title("Re = 0.2: h_max against Wi (cf. paper Fig. 7)")
+        ax[1].legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(a.out + ".png", dpi=110)
     for r in rows:

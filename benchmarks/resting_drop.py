@@ -102,7 +102,7 @@ def resting_setup(dx, *, shifting, noise=0.0, seed=0, dtype=jnp.float64, **solve
     n = fx.size
     yc = scene.height * scene.d0
     half = 0.5 * scene.d0 + 10.0 * dx  # margins ≫ 2h + skin: no periodic images in jax-md
-    opts = {**DROP_SOLVER_DEFAULTS, **solver}
+    opts = {**DROP_SOLVER_DEFAULTS, "mirror_x": False, **solver}  # a whole disc, built here
     cfg = SolverConfig(
         dx=dx,
         n_fluid=n,

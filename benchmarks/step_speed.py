@@ -7,7 +7,8 @@
 For each Δx and precision it prints and writes (`benchmarks/results/step_speed[_TAG].json`):
 
 * the full step of the drop scene (Oldroyd-B, wall, free-surface detection, shifting, the drop
-  defaults of `drop_run.DROP_SOLVER_DEFAULTS`), timed inside a jitted `lax.fori_loop` of
+  defaults of `drop_run.DROP_SOLVER_DEFAULTS`), of the whole drop and (dense list) of the half
+  drop with mirror images (`mirror_x`, the scene default), timed inside a jitted `lax.fori_loop` of
   `--steps` steps that includes the neighbour update (rebuilt only when a particle has moved
   half the skin), on a state taken during spreading (the drop starts touching the wall and is
   advanced `--warm-steps` steps first, so fluid–wall pairs and surface flags are realistic);
@@ -65,7 +66,8 @@ def drop_case(dx, dtype, steps, warm_steps, repeats, parts=True, solver=None, fm
     from vesph_jax.scenes.drop import DropImpact
 
     scene = DropImpact(dx=dx, height=0.5 + 1.0 * dx / 0.02)  # lowest particle just above wall
-    solver = {"neighbour_format": fmt, **(solver or {})}
+    # the whole drop unless `solver` says mirror_x (the scene default, timed with --mirror)
+    solver = {"neighbour_format": fmt, "mirror_x": False, **(solver or {})}
     cfg, st0 = scene.build(dtype, **{**DROP_SOLVER_DEFAULTS, **solver})
     prm = scene.params(dtype)
     dt, info = choose_dt(RunOptions(dx=dx), scene, cfg.h)
@@ -220,6 +222,7 @@ def batch_case(drop_result, sizes, steps, repeats, mode="vmap"):
             {
                 "case": "batch of members in one program",
                 "mode": mode,
+                "mirror_x": cfg.mirror_x,
                 "batch": b,
                 "dtype": jnp.dtype(st.x.dtype).name,
                 "dx": drop_result["dx"],
@@ -364,10 +367,11 @@ def main(argv=None):
     ap.add_argument("--batch-modes", nargs="+", default=["vmap", "map"], choices=["vmap", "map"])
     ap.add_argument("--no-write", action="store_true")
     ap.add_argument(
-        "--mirror",
-        action="store_true",
-        help="also time the dense drop step with mirror symmetry (mirror_x: half the particles "
-        "computed), side by side with the full one",
+        "--no-mirror",
+        dest="mirror",
+        action="store_false",
+        help="do not time the dense drop step with mirror symmetry (mirror_x, the drop default: "
+        "half the particles computed) side by side with the whole drop",
     )
     ap.add_argument(
         "--formats",
@@ -403,6 +407,7 @@ def main(argv=None):
                 )
                 for k, v in d["parts_ms"].items():
                     print(f"    {k:42s} {v:7.3f} ms", flush=True)
+            dm = None
             if args.mirror and "dense" in args.formats:
                 dm = drop_case(
                     dx, dtype, args.steps, args.warm_steps, args.repeats, solver={"mirror_x": True}
@@ -411,7 +416,6 @@ def main(argv=None):
                 dm["ratio_to_limit"] = (
                     dm["represented_fluid_particle_steps_per_s"] / b["particle_steps_per_s"]
                 )
-                dm.pop("_state")
                 results.append(dm)
                 print(
                     f"{prec} dx={dx:g} dense, mirror_x: drop step {dm['step_ms']:.2f} ms "
@@ -429,7 +433,8 @@ def main(argv=None):
                 d["ratio_to_best_limit"] = d["fluid_particle_steps_per_s"] / best_bare
                 if d is not per_format[0][0]:
                     d.pop("_state")
-            d = per_format[0][0]
+            # batches of the scene's default configuration: the mirrored half drop if timed
+            d = per_format[0][0] if dm is None else dm
             for mode in args.batch_modes if args.batch else []:
                 for bres in batch_case(d, args.batch, args.steps, args.repeats, mode):
                     results.append(bres)
@@ -441,7 +446,9 @@ def main(argv=None):
                         f"rebuilds, compile {bres['compile_s']:.1f} s)",
                         flush=True,
                     )
-            d.pop("_state")
+            for r in (per_format[0][0], dm):
+                if r is not None:
+                    r.pop("_state", None)
     meta = {
         "command": " ".join([Path(sys.argv[0]).name] + (argv or sys.argv[1:])),
         "device": str(jax.devices()[0]),

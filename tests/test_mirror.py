@@ -107,3 +107,20 @@ def test_mirror_key_on_the_command_line():
 
     _, solver, _ = parse_settings(["mirror_x=true"])
     assert solver == {"mirror_x": True}
+
+
+def test_whole_state_with_mirror_images_is_refused():
+    """A whole drop given to a mirrored solver would meet its own images (double density)."""
+    import jax.numpy as jnp
+
+    from vesph_jax.integrator import Simulator
+    from vesph_jax.scenes.drop import DropImpact
+
+    sc = DropImpact(dx=1e-3, **SCENE)
+    cfg, _ = sc.build(jnp.float64, mirror_x=True)
+    _, whole = sc.build(jnp.float64)
+    sim = Simulator(cfg, whole.n)
+    with pytest.raises(ValueError, match="x > 0 only"):
+        sim.simulate(
+            whole, sc.params(jnp.float64), dt=1e-5, steps_per_save=1, n_saves=1, v_bound=2.0
+        )

@@ -28,7 +28,8 @@ DX = 1e-3
 def spreading():
     """A coarse drop 60 steps after touching the wall (float64), and its configuration."""
     scene = DropImpact(dx=DX, height=0.5 + DX / 0.02)
-    cfg, st = scene.build(jnp.float64, **DROP_SOLVER_DEFAULTS)
+    # the whole drop: the sparse layout has no mirror images
+    cfg, st = scene.build(jnp.float64, **{**DROP_SOLVER_DEFAULTS, "mirror_x": False})
     prm = scene.params(jnp.float64)
     fluid = jnp.arange(st.n) < cfg.n_fluid
     v = DropImpact(dx=DX).impact_speed

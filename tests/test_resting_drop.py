@@ -49,7 +49,7 @@ def _resting(noise):
         origin=(-half, yc - half),
         free_surface=True,
         shifting=True,
-        **DROP_SOLVER_DEFAULTS,
+        **{**DROP_SOLVER_DEFAULTS, "mirror_x": False},  # a whole disc, built here
     )
     rng = np.random.default_rng(0)
     vx, vy = (rng.normal(0.0, noise * scene.v0, n) if noise else np.zeros(n) for _ in range(2))

@@ -18,6 +18,7 @@ MODULES = (
     "vesph_jax.kernels",
     "vesph_jax.neighbours",
     "vesph_jax.equations",
+    "vesph_jax.symmetry",
     "vesph_jax.timestep",
     "vesph_jax.integrator",
     "vesph_jax.scenes.drop",

@@ -204,6 +204,9 @@ class BatchSimulator:
         """Run the batch for `n_saves` save intervals (states and params with a batch axis)."""
         cfg, b = self.cfg, self.batch
         dtype = sts0.x.dtype
+        from .symmetry import check_half_state
+
+        check_half_state(sts0.x, cfg)
         if chunk_saves is None:
             chunk_saves = it._pick_chunk(n_saves, steps_per_save)
         timing = {"compile": 0.0, "run": 0.0, "allocate": 0.0}

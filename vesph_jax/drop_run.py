@@ -152,6 +152,13 @@ class RunOptions:
         for key, allowed in CHOICE_VALUES.items():
             if key in self.solver and self.solver[key] not in allowed:
                 raise ValueError(f"{key} must be one of {allowed}, got {self.solver[key]!r}")
+        solver = {**DROP_SOLVER_DEFAULTS, **self.solver}
+        if solver["mirror_x"] and solver.get("neighbour_format", "dense") != "dense":
+            raise ValueError(
+                "mirror_x (on by default for the drop) needs neighbour_format=dense; "
+                "set mirror_x=false to run the whole drop with "
+                f"neighbour_format={solver['neighbour_format']}"
+            )
 
 
 #: Solver defaults of the drop scene that differ from `SolverConfig`'s.
@@ -163,12 +170,16 @@ class RunOptions:
 #: c = 12.5. The Lind et al. (2012) anti-clumping term in the shift (R = 0.2) removes the pairing of
 #: the compressed lattice columns and the cavity under the rim (min pair distance 0.13 Δx → 0.54 Δx,
 #: d_max 2.387 → 2.276, d_min 2.24 (T ≤ 3) → 1.973, float32, same case).
+#: The drop impact is symmetric about x = 0, so it runs as one half with mirror images
+#: (`mirror_x`; `mirror_x=False` runs the whole drop): the same solution (a whole run stays
+#: symmetric to 1e-10 through the recoil, tests/test_mirror.py) at 1.5–1.9× the speed at 4e-4.
 DROP_SOLVER_DEFAULTS = {
     "shift_velocity": "relative",
     "wall_continuity": "wall",
     "artificial_stress": True,
     "artificial_viscosity": 0.1,
     "shift_anticlump": 0.2,
+    "mirror_x": True,
 }
 
 

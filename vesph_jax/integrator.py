@@ -40,6 +40,7 @@ from .config import SolverConfig
 from .neighbours import did_overflow, force_rebuild, list_positions, neighbour_fns
 from .parameters import FluidParams
 from .state import ParticleState
+from .symmetry import check_half_state
 
 ERR_NONFINITE = 1
 ERR_CONFORMATION = 2
@@ -640,6 +641,7 @@ class Simulator:
         """
         cfg = self.cfg
         dtype = st0.x.dtype
+        check_half_state(st0.x, cfg)
         if chunk_saves is None:
             chunk_saves = _pick_chunk(n_saves, steps_per_save)
         timing = {"compile": 0.0, "run": 0.0, "allocate": 0.0}

@@ -35,3 +35,24 @@ def unfold(fields: dict) -> dict:
         else:
             out[k] = v
     return out
+
+
+def check_half_state(x, cfg) -> None:
+    """Refuse a state that is not a half system (host side, before any compute).
+
+    With `cfg.mirror_x` the state must hold the particles on the side x > 0 only (their images
+    stand for the others; `DropImpact.build` with ``mirror_x=True`` builds such a state). A whole
+    system would meet its own images and double its density, silently. Particles of a half
+    system can drift across the plane by a fraction of Δx (they then meet their own images
+    there), never by Δx.
+    """
+    if not cfg.mirror_x:
+        return
+    xf = np.asarray(x)[..., : cfg.n_fluid]
+    lowest = float(np.min(xf)) if xf.size else 0.0
+    if not lowest > -cfg.dx:
+        raise ValueError(
+            "mirror_x: the state must hold the particles with x > 0 only (their mirror images "
+            f"stand for the others), but a fluid particle sits at x = {lowest:.4g} m < -dx; "
+            "build the state with DropImpact.build(..., mirror_x=True)"
+        )

@@ -1,0 +1,92 @@
+"""Sensitivity of the drop-impact diagnostics to a tiny perturbation of the initial lattice.
+
+    python benchmarks/perturbation_sensitivity.py --eps 1e-6 --seeds 0 1 2
+    python benchmarks/perturbation_sensitivity.py --eps 1e-6 --seeds 0 --no-mirror
+    python benchmarks/perturbation_sensitivity.py --eps 1e-6 --seeds 0 1 --dt paper
+
+Each run is the validation case (Re = 5, Wi = 1, β = 0.1, Δx = 4e-4 m, T to 6, the drop defaults)
+with Gaussian noise of standard deviation ε Δx added to every fluid particle's initial x and y
+(seeded; with mirror symmetry only the real half is drawn, so the noise is symmetric; with
+`--no-mirror` the whole drop is perturbed, asymmetrically). ε = 0 is the exact lattice. Appends
+one JSON record per run (d_max, d_min, their times, min pair distance, steps, timing, the command)
+to `benchmarks/results/perturbation_sensitivity.json`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+OUT = Path(__file__).parent / "results" / "perturbation_sensitivity.json"
+
+
+def run(eps: float, seed: int, *, mirror: bool, precision: str, dt: str, dx: float) -> dict:
+    from vesph_jax.drop_run import RunOptions, run_drop
+    from vesph_jax.scenes import drop as drop_scene
+
+    lattice = drop_scene.DropImpact.lattice
+
+    def perturbed(self):
+        (fx, fy), wall = lattice(self)
+        rng = np.random.default_rng(seed)
+        if eps > 0:
+            fx = fx + eps * self.dx * rng.standard_normal(fx.size)
+            fy = fy + eps * self.dx * rng.standard_normal(fy.size)
+        return (fx, fy), wall
+
+    drop_scene.DropImpact.lattice = perturbed
+    try:
+        r = run_drop(RunOptions(dx=dx, precision=precision, dt=dt, solver={"mirror_x": mirror}))
+    finally:
+        drop_scene.DropImpact.lattice = lattice
+    s = r.summary
+    return dict(
+        eps=eps,
+        seed=seed,
+        mirror_x=mirror,
+        precision=precision,
+        dt_policy=dt,
+        dt=r.dt,
+        dx=dx,
+        n_steps=r.n_steps,
+        d_max=s["d_max"],
+        T_d_max=s["T_d_max"],
+        d_min=s["d_min"],
+        T_d_min=s["T_d_min"],
+        min_pair_over_dx=s["min_pair_over_dx"],
+        timing=r.timing,
+    )
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--eps", type=float, nargs="+", default=[1e-6])
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0])
+    ap.add_argument("--no-mirror", dest="mirror", action="store_false")
+    ap.add_argument("--precision", default="float64", choices=["float32", "float64"])
+    ap.add_argument("--dt", default="auto", help="auto or paper")
+    ap.add_argument("--dx", type=float, default=4e-4)
+    args = ap.parse_args(argv)
+    import jax
+
+    if args.precision == "float64":
+        jax.config.update("jax_enable_x64", True)
+    records = json.loads(OUT.read_text()) if OUT.exists() else []
+    cmd = " ".join(["perturbation_sensitivity.py"] + (argv or sys.argv[1:]))
+    for eps in args.eps:
+        for seed in args.seeds:
+            rec = run(
+                eps, seed, mirror=args.mirror, precision=args.precision, dt=args.dt, dx=args.dx
+            )
+            rec["command"] = cmd
+            print(json.dumps(rec), flush=True)
+            records.append(rec)
+            OUT.write_text(json.dumps(records, indent=1))
+
+
+if __name__ == "__main__":
+    main()
