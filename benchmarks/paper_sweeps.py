@@ -106,6 +106,8 @@ def main():
         wm = w["members"]
         for beta in sorted(set(wm["beta"])):
             k = [i for i, v in enumerate(wm["beta"]) if v == beta]
+            if len(k) < 2:  # e.g. the Wi = 1 members of β-sweep files given to --wi as well
+                continue
             kk = np.array(k)[np.argsort(np.array(wm["wi"])[k])]
             ax[1].semilogx(
                 np.array(wm["wi"])[kk], np.array(wm["h_max"])[kk], "o-", label=f"beta = {beta:g}"

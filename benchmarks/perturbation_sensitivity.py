@@ -3,6 +3,7 @@
     python benchmarks/perturbation_sensitivity.py --eps 1e-6 --seeds 0 1 2
     python benchmarks/perturbation_sensitivity.py --eps 1e-6 --seeds 0 --no-mirror
     python benchmarks/perturbation_sensitivity.py --eps 1e-6 --seeds 0 1 --dt paper
+    python benchmarks/perturbation_sensitivity.py --eps 1e-6 --seeds 0 --dt 5.2083e-6
 
 Each run is the validation case (Re = 5, Wi = 1, β = 0.1, Δx = 4e-4 m, T to 6, the drop defaults)
 with Gaussian noise of standard deviation ε Δx added to every fluid particle's initial x and y
@@ -39,8 +40,9 @@ def run(eps: float, seed: int, *, mirror: bool, precision: str, dt: str, dx: flo
         return (fx, fy), wall
 
     drop_scene.DropImpact.lattice = perturbed
+    dt_opt = dt if dt in ("auto", "paper") else float(dt)
     try:
-        r = run_drop(RunOptions(dx=dx, precision=precision, dt=dt, solver={"mirror_x": mirror}))
+        r = run_drop(RunOptions(dx=dx, precision=precision, dt=dt_opt, solver={"mirror_x": mirror}))
     finally:
         drop_scene.DropImpact.lattice = lattice
     s = r.summary
@@ -68,7 +70,7 @@ def main(argv=None):
     ap.add_argument("--seeds", type=int, nargs="+", default=[0])
     ap.add_argument("--no-mirror", dest="mirror", action="store_false")
     ap.add_argument("--precision", default="float64", choices=["float32", "float64"])
-    ap.add_argument("--dt", default="auto", help="auto or paper")
+    ap.add_argument("--dt", default="auto", help="auto, paper or seconds")
     ap.add_argument("--dx", type=float, default=4e-4)
     args = ap.parse_args(argv)
     import jax
