@@ -128,7 +128,10 @@ def resting_setup(dx, *, shifting, noise=0.0, seed=0, dtype=jnp.float64, **solve
 def fall_setup(dx, *, shifting, dtype=jnp.float64, **solver):
     """(scene, cfg, st0, prm) of the drop-impact scene (wall, gravity, v₀ = 1 m/s)."""
     scene = DropImpact(dx=dx, **VALIDATION)
-    cfg, st = scene.build(dtype, shifting=shifting, **{**DROP_SOLVER_DEFAULTS, **solver})
+    # the whole drop: `measure` reads the state's particles (a half drop would be half a disc)
+    cfg, st = scene.build(
+        dtype, shifting=shifting, **{**DROP_SOLVER_DEFAULTS, "mirror_x": False, **solver}
+    )
     return scene, cfg, st, scene.params(dtype)
 
 

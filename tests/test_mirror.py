@@ -120,7 +120,128 @@ def test_whole_state_with_mirror_images_is_refused():
     cfg, _ = sc.build(jnp.float64, mirror_x=True)
     _, whole = sc.build(jnp.float64)
     sim = Simulator(cfg, whole.n)
-    with pytest.raises(ValueError, match="x > 0 only"):
+    with pytest.raises(ValueError, match="x > 0"):
         sim.simulate(
             whole, sc.params(jnp.float64), dt=1e-5, steps_per_save=1, n_saves=1, v_bound=2.0
         )
+
+
+def _touching_states(**options):
+    """Whole and half drop touching the wall, with x-odd v_x and τ_xy (so every parity matters)."""
+    import dataclasses
+
+    import jax.numpy as jnp
+
+    from vesph_jax.scenes.drop import DropImpact
+
+    sc = DropImpact(dx=1e-3, wall_half_width=1.2, height=0.5 + 1.2e-3 / 0.02, top=2.0)
+    out = []
+    for mirror in (False, True):
+        cfg, st = sc.build(jnp.float64, mirror_x=mirror, **options)
+        fl = jnp.arange(st.n) < cfg.n_fluid
+        x, y = st.x / sc.d0, (st.y - st.y[: cfg.n_fluid].min()) / sc.d0
+        z = jnp.zeros_like(x)
+        st = dataclasses.replace(
+            st,
+            vx=jnp.where(fl, 0.4 * x * (1 + y), z),
+            vy=jnp.where(fl, -1.0 + 0.3 * x * x + 0.1 * y, z),
+            rho=jnp.where(fl, sc.rho0 * (1 + 0.01 * jnp.cos(3 * x) * (1 + y)), sc.rho0),
+            txx=jnp.where(fl, 5.0 * (1 + x * x), z),
+            txy=jnp.where(fl, 3.0 * x * (1 + y), z),
+            tyy=jnp.where(fl, 2.0 * (1 + y), z),
+        )
+        out.append((cfg, st))
+    return sc, out
+
+
+@pytest.mark.parametrize(
+    "options",
+    [
+        {},
+        dict(gradient_correction=True, wall_stress="zero", wall_continuity="wall"),
+        dict(wall_normal_ghost="unilateral", artificial_stress=True, artificial_viscosity=0.1),
+        dict(wall_normal_ghost="free", wall_slip=True, wall_adhesion=False, wall_suction=False),
+        dict(constitutive="log", shift_velocity="relative", shift_anticlump=0.2),
+    ],
+)
+def test_half_rates_equal_whole_rates(options):
+    """One evaluation and shift of the half drop equals the whole drop's on its particles, for
+    the solver options whose terms gather x-odd fields (wall ghosts, stresses, normals)."""
+    import jax
+    import jax.numpy as jnp
+
+    from vesph_jax import integrator as it
+
+    sc, ((cw, sw), (ch, sh)) = _touching_states(**options)
+    prm = sc.params(jnp.float64)
+    dt = jnp.asarray(1e-5)
+    got = []
+    for cfg, st in ((cw, sw), (ch, sh)):
+        nbrs = it.Simulator(cfg, st.n).allocate(st)
+        fl = jnp.arange(st.n) < cfg.n_fluid
+
+        def f(s, idx, cfg=cfg, fl=fl):
+            r = it.evaluate(s, idx, prm, cfg, dt)
+            s2 = it.shift(s, r, prm, cfg, dt, fl)
+            return dict(
+                drho=r.p1.drho,
+                ax=r.p2.ax,
+                ay=r.p2.ay,
+                surface=r.surface * 1.0,
+                rho=r.rho,
+                txx=r.tau[0],
+                txy=r.tau[1],
+                tyy=r.tau[2],
+                sx=s2.x,
+                sy=s2.y,
+                svx=s2.vx,
+            )
+
+        got.append(jax.jit(f)(st, nbrs.idx))
+    whole, half = got
+    xw = np.asarray(sw.x)
+    keep = np.concatenate([xw[: cw.n_fluid] > 0, xw[cw.n_fluid :] > 0])
+    # the drop touches the wall: fluid–wall pairs and surface flags take part
+    assert np.asarray(half["surface"]).sum() > 10
+    for k in whole:
+        a = np.asarray(whole[k])[keep]
+        b = np.asarray(half[k])
+        np.testing.assert_allclose(
+            b, a, rtol=0, atol=1e-10 * max(np.abs(a).max(), 1e-30), err_msg=k
+        )
+
+
+def test_stored_configuration_without_mirror_key_runs_the_whole_drop():
+    """Run files written before mirror_x existed ran the whole drop: reading one keeps it."""
+    from vesph_jax import runfile
+    from vesph_jax.drop_run import RunOptions
+
+    flags, settings = runfile.resolved(RunOptions())
+    assert settings["mirror_x"] is True  # today's default is stored explicitly
+    del settings["mirror_x"]
+    text = runfile.to_text(flags, settings)
+    _, back = runfile.stored_configuration(text, "old.h5")
+    assert back["mirror_x"] is False
+    assert runfile.options_from(flags, back).solver["mirror_x"] is False
+
+
+def test_asymmetric_gravity_and_whole_wall_are_refused():
+    import dataclasses
+
+    import jax.numpy as jnp
+
+    from vesph_jax.scenes.drop import DropImpact
+    from vesph_jax.symmetry import check_half_state
+
+    sc = DropImpact(dx=1e-3, **SCENE)
+    cfg, half = sc.build(jnp.float64, mirror_x=True)
+    check_half_state(half.x, cfg, fresh=True, gx=0.0)  # the scene's own half state passes
+    with pytest.raises(ValueError, match="g_x"):
+        check_half_state(half.x, cfg, gx=0.1)
+    wall_whole = half.x.at[cfg.n_fluid].set(-0.01)
+    with pytest.raises(ValueError, match="wall particles"):
+        check_half_state(wall_whole, cfg)
+    on_plane = half.x.at[0].set(0.0)
+    with pytest.raises(ValueError, match="at the start"):
+        check_half_state(on_plane, cfg, fresh=True)
+    check_half_state(dataclasses.replace(half, x=on_plane).x, cfg)  # drifted onto the plane: ok

@@ -143,7 +143,8 @@ def test_resting_drop_with_velocity_noise(rest_lattice):
 def test_free_fall_is_rigid():
     # the drop scene with its solver defaults (near-surface band on, relative shifting velocity)
     scene = DropImpact(dx=DX, **VALIDATION)
-    cfg, st = scene.build(jnp.float64, shifting=True, **DROP_SOLVER_DEFAULTS)
+    # the whole drop, as measured in benchmarks/resting_drop.py
+    cfg, st = scene.build(jnp.float64, shifting=True, **{**DROP_SOLVER_DEFAULTS, "mirror_x": False})
     prm = scene.params(jnp.float64)
     nf = cfg.n_fluid
     y = np.asarray(st.y)

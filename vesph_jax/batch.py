@@ -107,7 +107,7 @@ def batch_interval(
 @dataclasses.dataclass
 class BatchResult:
     t: np.ndarray  # [n_save] save times [s] (common to the members)
-    fields: dict  # name -> [B, n_save, n_fluid]
+    fields: dict  # name -> [B, n_save, n_fluid] (with mirror_x: 2 n_fluid, the images appended)
     monitor: dict  # name -> [B, n_save - 1]
     dt: float
     steps_per_save: int
@@ -206,7 +206,7 @@ class BatchSimulator:
         dtype = sts0.x.dtype
         from .symmetry import check_half_state
 
-        check_half_state(sts0.x, cfg)
+        check_half_state(sts0.x, cfg, fresh=bool(np.all(np.asarray(sts0.step) == 0)), gx=prms.gx)
         if chunk_saves is None:
             chunk_saves = it._pick_chunk(n_saves, steps_per_save)
         timing = {"compile": 0.0, "run": 0.0, "allocate": 0.0}

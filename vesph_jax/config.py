@@ -99,9 +99,10 @@ class SolverConfig:
             static window of `wall_pairs_per_particle`) [choice].
         mirror_x: mirror symmetry about the plane x = 0 (issue 5: "a mirror-symmetry option for
             symmetric impacts that halves the particles"). The state holds the particles of one
-            side only; the neighbour list holds them and their mirror images (x → −x, with v_x,
-            τ_xy and the other x-odd fields negated; `equations.list_size`), and the pair passes
-            compute the real particles' rows only. For scenes symmetric about x = 0 (no
+            side only; the neighbour list holds them and their mirror images (x → −x;
+            `equations.list_size`), the pair passes compute the real particles' rows only and
+            gather the images' fields with v_x, τ_xy and the other x-odd fields negated
+            (`equations._odd`). For scenes symmetric about x = 0 (no
             x-gravity, symmetric initial state), such as the drop impact; needs the dense list,
             a box symmetric about x = 0, and no periodicity in x. Results are the symmetric
             solution, which a full run follows until round-off breaks its symmetry.

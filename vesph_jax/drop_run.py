@@ -195,7 +195,9 @@ class DropResult:
     height: np.ndarray
     cluster_size: np.ndarray
     summary: dict
-    fields: dict  # [n_save, n_fluid]
+    fields: (
+        dict  # [n_save, n_fluid of the whole drop] (with mirror_x: the real half, then the images)
+    )
     monitor: dict
     dt: float
     dt_info: dict

@@ -75,6 +75,8 @@ class Pairs(NamedTuple):
 def pair_geometry(x, y, idx, cfg: SolverConfig) -> Pairs:
     """Pair displacements, kernel values and gradients from a jax-md `OrderedSparse` (2, P)
     index array (each pair once, i < j)."""
+    if cfg.mirror_x:
+        raise ValueError("pair_geometry: mirror images need the dense layout (dense_pairs)")
     return _geometry(x, y, idx[0], idx[1], cfg)
 
 

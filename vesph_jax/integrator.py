@@ -477,7 +477,8 @@ class RunResult(NamedTuple):
     """Output of `simulate` (numpy arrays on the host)."""
 
     t: np.ndarray  # [n_save + 1] save times [s], the initial state included
-    fields: dict  # name -> [n_save + 1, n_fluid]
+    fields: dict  # name -> [n_save + 1, n_fluid]: the state's particles (with mirror_x the
+    # real half only; `symmetry.unfold` appends the images)
     monitor: dict  # name -> [n_save] per-interval extremes
     final_state: ParticleState
     dt: float
@@ -641,7 +642,7 @@ class Simulator:
         """
         cfg = self.cfg
         dtype = st0.x.dtype
-        check_half_state(st0.x, cfg)
+        check_half_state(st0.x, cfg, fresh=resume is None and int(st0.step) == 0, gx=prm.gx)
         if chunk_saves is None:
             chunk_saves = _pick_chunk(n_saves, steps_per_save)
         timing = {"compile": 0.0, "run": 0.0, "allocate": 0.0}

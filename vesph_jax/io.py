@@ -1,6 +1,8 @@
 """One HDF5 file per drop-impact run: `write_run` and `read_run`.
 
-Layout (n_save save times, the initial state included; n_fluid fluid particles):
+Layout (n_save save times, the initial state included; n_fluid fluid particles of the whole drop:
+with mirror symmetry (`SolverConfig.mirror_x`) the run's real particles, then their images, so
+twice the `n_fluid` of the stored solver configuration):
 
 * ``/particles/<field>`` [n_save, n_fluid]: x, y [m], vx, vy [m/s], rho [kg/m³], txx, txy, tyy [Pa],
   surface [-], p [Pa] (p = c²(ρ − ρ₀)); ``/particles/id`` [n_fluid] (stable particle ids: the array
@@ -541,7 +543,7 @@ def read_restart(path) -> dict:
         text = text.decode() if isinstance(text, bytes) else str(text)
         done = int(gr.attrs["saves_done"])
         return {
-            "options": runfile.options_from(*runfile.parse_text(text, str(path))),
+            "options": runfile.options_from(*runfile.stored_configuration(text, str(path))),
             "state": {k: gr["state"][k][()] for k in gr["state"]},
             "monitor": {k: gr["monitor"][k][()] for k in gr["monitor"]},
             "saves_done": done,

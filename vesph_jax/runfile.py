@@ -143,6 +143,7 @@ def load(path: str) -> tuple[dict, dict]:
         except OSError as e:
             raise RunFileError(f"{path}: cannot read: {e}") from None
         text = text.decode() if isinstance(text, bytes) else str(text)
+        return stored_configuration(text, str(path))
     else:
         try:
             with open(path, "rb") as fh:
@@ -152,6 +153,18 @@ def load(path: str) -> tuple[dict, dict]:
         except UnicodeDecodeError:
             raise RunFileError(f"{path}: not a UTF-8 text file") from None
     return parse_text(text, str(path))
+
+
+def stored_configuration(text: str, source: str) -> tuple[dict, dict]:
+    """(flags, settings) of a resolved configuration stored in a run file (`config_toml`).
+
+    Files written before `mirror_x` existed ran the whole drop; their configuration has no
+    `mirror_x` key, and reading it as today's default (the half drop) would run another
+    model, so a missing key means `mirror_x = false`.
+    """
+    flags, settings = parse_text(text, source)
+    settings.setdefault("mirror_x", False)
+    return flags, settings
 
 
 def _toml_value(v) -> str:
@@ -218,4 +231,12 @@ def options_from(flags: dict, settings: dict):
     return RunOptions(**kw, **run, scene=scene, solver=solver)
 
 
-__all__ = ["RunFileError", "parse_text", "load", "resolved", "to_text", "options_from"]
+__all__ = [
+    "RunFileError",
+    "parse_text",
+    "load",
+    "stored_configuration",
+    "resolved",
+    "to_text",
+    "options_from",
+]

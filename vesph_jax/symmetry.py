@@ -37,22 +37,35 @@ def unfold(fields: dict) -> dict:
     return out
 
 
-def check_half_state(x, cfg) -> None:
-    """Refuse a state that is not a half system (host side, before any compute).
+def check_half_state(x, cfg, *, fresh: bool = False, gx=None) -> None:
+    """Refuse a state that is not a half system, or a scene that is not symmetric (host side,
+    before any compute).
 
     With `cfg.mirror_x` the state must hold the particles on the side x > 0 only (their images
     stand for the others; `DropImpact.build` with ``mirror_x=True`` builds such a state). A whole
-    system would meet its own images and double its density, silently. Particles of a half
-    system can drift across the plane by a fraction of Δx (they then meet their own images
-    there), never by Δx.
+    system would meet its own images and double its density, silently. Wall particles never
+    move, so they must all lie at x > 0; so must every fluid particle of a `fresh` state (a
+    particle on the plane would sit on its own image). Fluid particles of a running half system
+    can drift across the plane by a fraction of Δx (they then meet their own images there),
+    never by Δx. `gx`: the x-gravity of the parameters (array or batch), which must be 0.
     """
     if not cfg.mirror_x:
         return
-    xf = np.asarray(x)[..., : cfg.n_fluid]
-    lowest = float(np.min(xf)) if xf.size else 0.0
-    if not lowest > -cfg.dx:
+    hint = "build the state with DropImpact.build(..., mirror_x=True)"
+    xa = np.asarray(x)
+    xf, xw = xa[..., : cfg.n_fluid], xa[..., cfg.n_fluid :]
+    if xw.size and not float(np.min(xw)) > 0:
+        raise ValueError(
+            "mirror_x: the wall particles must all lie at x > 0 (their images stand for the "
+            f"others), but one sits at x = {float(np.min(xw)):.4g} m; {hint}"
+        )
+    lowest = float(np.min(xf)) if xf.size else 1.0
+    bound = 0.0 if fresh else -cfg.dx
+    if not lowest > bound:
         raise ValueError(
             "mirror_x: the state must hold the particles with x > 0 only (their mirror images "
-            f"stand for the others), but a fluid particle sits at x = {lowest:.4g} m < -dx; "
-            "build the state with DropImpact.build(..., mirror_x=True)"
+            f"stand for the others), but a fluid particle sits at x = {lowest:.4g} m "
+            f"(must be > {bound:g} m{' at the start' if fresh else ''}); {hint}"
         )
+    if gx is not None and np.any(np.asarray(gx) != 0):
+        raise ValueError("mirror_x: the scene is not symmetric about x = 0 (gravity g_x != 0)")
