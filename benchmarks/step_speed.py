@@ -354,6 +354,30 @@ def bare_case(n_target, dx, dtype, steps, repeats, fmt="dense"):
     }
 
 
+def _print_drop(prec, d, b):
+    """One line for a drop-step result `d` against the bare step `b`, then its parts."""
+    rate = f"{d['fluid_particle_steps_per_s'] / 1e3:.0f} k fluid-particle-steps/s"
+    what = d["format"]
+    if d["mirror_x"]:
+        what += ", mirror_x"
+        rate = (
+            f"{d['fluid_particle_steps_per_s'] / 1e3:.0f} k computed and "
+            f"{d['represented_fluid_particle_steps_per_s'] / 1e3:.0f} k represented "
+            "fluid-particle-steps/s"
+        )
+    print(
+        f"{prec} dx={d['dx']:g} {what}: drop step {d['step_ms']:.2f} ms ({rate}, "
+        f"N_f={d['n_fluid']} of {d['n_fluid_represented']}, N_w={d['n_wall']}, "
+        f"{d['rebuilds_in_timed_steps']} rebuilds in {d['steps']} steps, compile "
+        f"{d['compile_s']:.1f} s); bare step {b['step_ms']:.2f} ms "
+        f"({b['particle_steps_per_s'] / 1e3:.0f} k particle-steps/s, N={b['n']}); "
+        f"ratio (represented) {d['ratio_to_limit']:.2f}",
+        flush=True,
+    )
+    for k, v in d["parts_ms"].items():
+        print(f"    {k:42s} {v:7.3f} ms", flush=True)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dx", type=float, nargs="+", default=[4e-4])
@@ -396,17 +420,7 @@ def main(argv=None):
                 d["ratio_to_limit"] = d["fluid_particle_steps_per_s"] / b["particle_steps_per_s"]
                 results += [d, b]
                 per_format.append((d, b))
-                print(
-                    f"{prec} dx={dx:g} {fmt}: drop step {d['step_ms']:.2f} ms "
-                    f"({d['fluid_particle_steps_per_s'] / 1e3:.0f} k fluid-particle-steps/s, "
-                    f"N_f={d['n_fluid']}, N_w={d['n_wall']}, {d['rebuilds_in_timed_steps']} "
-                    f"rebuilds in {d['steps']} steps, compile {d['compile_s']:.1f} s); bare step "
-                    f"{b['step_ms']:.2f} ms ({b['particle_steps_per_s'] / 1e3:.0f} k "
-                    f"particle-steps/s, N={b['n']}); ratio {d['ratio_to_limit']:.2f}",
-                    flush=True,
-                )
-                for k, v in d["parts_ms"].items():
-                    print(f"    {k:42s} {v:7.3f} ms", flush=True)
+                _print_drop(prec, d, b)
             dm = None
             if args.mirror and "dense" in args.formats:
                 dm = drop_case(
@@ -417,17 +431,7 @@ def main(argv=None):
                     dm["represented_fluid_particle_steps_per_s"] / b["particle_steps_per_s"]
                 )
                 results.append(dm)
-                print(
-                    f"{prec} dx={dx:g} dense, mirror_x: drop step {dm['step_ms']:.2f} ms "
-                    f"({dm['fluid_particle_steps_per_s'] / 1e3:.0f} k computed and "
-                    f"{dm['represented_fluid_particle_steps_per_s'] / 1e3:.0f} k represented "
-                    f"fluid-particle-steps/s, N_f={dm['n_fluid']} of {dm['n_fluid_represented']}, "
-                    f"N_w={dm['n_wall']}, {dm['rebuilds_in_timed_steps']} rebuilds, compile "
-                    f"{dm['compile_s']:.1f} s); represented / bare {dm['ratio_to_limit']:.2f}",
-                    flush=True,
-                )
-                for k, v in dm["parts_ms"].items():
-                    print(f"    {k:42s} {v:7.3f} ms", flush=True)
+                _print_drop(prec, dm, b)
             best_bare = max(b["particle_steps_per_s"] for _, b in per_format)
             for d, _ in per_format:
                 d["ratio_to_best_limit"] = d["fluid_particle_steps_per_s"] / best_bare

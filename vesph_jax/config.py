@@ -26,6 +26,19 @@ CHOICE_VALUES = {
 }
 
 
+def check_mirror_options(mirror_x: bool, neighbour_format: str, periodic_x: bool = False) -> None:
+    """Raise ValueError for choices that mirror symmetry (`SolverConfig.mirror_x`) cannot take."""
+    if not mirror_x:
+        return
+    if neighbour_format != "dense":
+        raise ValueError(
+            f"mirror_x needs neighbour_format='dense', got neighbour_format={neighbour_format!r} "
+            "(set mirror_x=false to run the whole drop)"
+        )
+    if periodic_x:
+        raise ValueError("mirror_x cannot be combined with periodic_x")
+
+
 @dataclasses.dataclass(frozen=True)
 class SolverConfig:
     """Static configuration of the SPH solver.
@@ -156,14 +169,8 @@ class SolverConfig:
             raise ValueError(f"dx must be > 0, got {self.dx}")
         if not self.viscous_eta2 >= 0:
             raise ValueError(f"viscous_eta2 must be >= 0 (η²/h²), got {self.viscous_eta2}")
+        check_mirror_options(self.mirror_x, self.neighbour_format, self.periodic_x)
         if self.mirror_x:
-            if self.neighbour_format != "dense":
-                raise ValueError(
-                    "mirror_x needs neighbour_format='dense', got "
-                    f"neighbour_format={self.neighbour_format!r}"
-                )
-            if self.periodic_x:
-                raise ValueError("mirror_x cannot be combined with periodic_x")
             if abs(self.origin[0] + 0.5 * self.box[0]) > 1e-9 * self.box[0]:
                 raise ValueError(
                     "mirror_x needs a neighbour box symmetric about x = 0, got origin "

@@ -147,18 +147,13 @@ class RunOptions:
             raise ValueError(
                 f"dt must be 'auto', 'paper' or a finite number of seconds > 0, got {self.dt!r}"
             )
-        from .config import CHOICE_VALUES  # no jax import
+        from .config import CHOICE_VALUES, check_mirror_options  # no jax import
 
         for key, allowed in CHOICE_VALUES.items():
             if key in self.solver and self.solver[key] not in allowed:
                 raise ValueError(f"{key} must be one of {allowed}, got {self.solver[key]!r}")
-        solver = {**DROP_SOLVER_DEFAULTS, **self.solver}
-        if solver["mirror_x"] and solver.get("neighbour_format", "dense") != "dense":
-            raise ValueError(
-                "mirror_x (on by default for the drop) needs neighbour_format=dense; "
-                "set mirror_x=false to run the whole drop with "
-                f"neighbour_format={solver['neighbour_format']}"
-            )
+        solver = {**DROP_SOLVER_DEFAULTS, **self.solver}  # mirror_x is on by default here
+        check_mirror_options(solver["mirror_x"], solver.get("neighbour_format", "dense"))
 
 
 #: Solver defaults of the drop scene that differ from `SolverConfig`'s.

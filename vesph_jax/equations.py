@@ -678,7 +678,7 @@ def pass_two(
         cols_j += [occ_j, surface_prev[i] * vv]
     if need_gradients:
         for a, odd in ((mg.rho, False), (mg.txx, False), (mg.txy, True), (mg.tyy, False)):
-            d = _odd(a, j, pr.mj) - _odd(a, i, pr.mi) if odd else a[j] - a[i]
+            d = _odd(a, j, pr.mj if odd else None) - _odd(a, i, pr.mi if odd else None)
             cols_i += [vj * d * gx, vj * d * gy]
             cols_j += [vi * d * gx, vi * d * gy]
     s = _reduce(pr, n, cols_i, cols_j)

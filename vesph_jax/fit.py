@@ -403,7 +403,10 @@ class FitProblem:
         x = jnp.concatenate([st0.x[None, :nf], snaps["x"]])
         y = jnp.concatenate([st0.y[None, :nf], snaps["y"]])
         if self.cfg.mirror_x:  # the whole drop: the particles and their images (x → −x)
-            x, y = jnp.concatenate([x, -x], axis=-1), jnp.concatenate([y, y], axis=-1)
+            from .symmetry import unfold
+
+            whole = unfold({"x": x, "y": y}, xp=jnp)
+            x, y = whole["x"], whole["y"]
         d, h = smooth_spread_height(
             x, y, d0=self.scene.d0, dx=self.scene.dx, tau=self.tau_factor * self.scene.dx
         )

@@ -27,15 +27,13 @@ def neighbour_fns(cfg: SolverConfig, n: int):
     displacement, _ = space.periodic(box)
     nf = cfg.n_fluid
 
-    n_real = n
+    def is_wall(k):  # point k ≥ N (mirror images) is the image of particle k − N
+        return (k % n if cfg.mirror_x else k) >= nf
 
     def mask_wall_pairs(idx):
-        n_pts = idx.shape[0]  # 2N with mirror images (k ≥ N: the image of k − N)
+        n_pts = idx.shape[0]  # N, or 2N with mirror images
         row = jnp.arange(n_pts)[:, None]
-        if cfg.mirror_x:
-            wall_wall = ((row % n_real) >= nf) & ((idx % n_real) >= nf) & (idx < n_pts)
-        else:
-            wall_wall = (row >= nf) & (idx >= nf) & (idx < n_pts)
+        wall_wall = is_wall(row) & is_wall(idx) & (idx < n_pts)
         # int32 as jax-md's own buffers: without a cell list (small boxes) its candidates are
         # int64 under x64, which its pruning scatters into int32 (a FutureWarning, later an error)
         return jnp.where(wall_wall, idx.shape[0], idx).astype(jnp.int32)

@@ -22,16 +22,17 @@ PARTICLE_FIELDS = frozenset(
 )
 
 
-def unfold(fields: dict) -> dict:
+def unfold(fields: dict, xp=np) -> dict:
     """The whole system from the real half: each per-particle array (`PARTICLE_FIELDS`, the
     particle index on the last axis) gets the images appended (particle k + N is the image of
-    k), x-odd fields negated; other entries (times, monitors) pass through.
+    k), x-odd fields negated; other entries (times, monitors) pass through. `xp`: the array
+    module (`numpy` on the host, `jax.numpy` inside a traced function).
     """
     out = {}
     for k, v in fields.items():
         if k in PARTICLE_FIELDS:
-            a = np.asarray(v)
-            out[k] = np.concatenate([a, -a if k in ODD_FIELDS else a], axis=-1)
+            a = xp.asarray(v)
+            out[k] = xp.concatenate([a, -a if k in ODD_FIELDS else a], axis=-1)
         else:
             out[k] = v
     return out
