@@ -4,6 +4,7 @@
     python benchmarks/perturbation_sensitivity.py --eps 1e-6 --seeds 0 --no-mirror
     python benchmarks/perturbation_sensitivity.py --eps 1e-6 --seeds 0 1 --dt paper
     python benchmarks/perturbation_sensitivity.py --eps 1e-6 --seeds 0 --dt 5.2083e-6
+    python benchmarks/perturbation_sensitivity.py --eps 1e-4 --seeds 0 1 --solver shift_cap=1.0
 
 Each run is the validation case (Re = 5, Wi = 1, β = 0.1, Δx = 4e-4 m, T to 6, the drop defaults)
 with Gaussian noise of standard deviation ε Δx added to every fluid particle's initial x and y
@@ -26,7 +27,16 @@ import numpy as np
 OUT = Path(__file__).parent / "results" / "perturbation_sensitivity.json"
 
 
-def run(eps: float, seed: int, *, mirror: bool, precision: str, dt: str, dx: float) -> dict:
+def run(
+    eps: float,
+    seed: int,
+    *,
+    mirror: bool,
+    precision: str,
+    dt: str,
+    dx: float,
+    solver: dict | None = None,
+) -> dict:
     from vesph_jax.drop_run import RunOptions, run_drop
     from vesph_jax.scenes import drop as drop_scene
 
@@ -43,7 +53,11 @@ def run(eps: float, seed: int, *, mirror: bool, precision: str, dt: str, dx: flo
     drop_scene.DropImpact.lattice = perturbed
     dt_opt = dt if dt in ("auto", "paper") else float(dt)
     try:
-        r = run_drop(RunOptions(dx=dx, precision=precision, dt=dt_opt, solver={"mirror_x": mirror}))
+        r = run_drop(
+            RunOptions(
+                dx=dx, precision=precision, dt=dt_opt, solver={"mirror_x": mirror, **(solver or {})}
+            )
+        )
     finally:
         drop_scene.DropImpact.lattice = lattice
     s = r.summary
@@ -55,6 +69,7 @@ def run(eps: float, seed: int, *, mirror: bool, precision: str, dt: str, dx: flo
         dt_policy=dt,
         dt=r.dt,
         dx=dx,
+        solver=solver or {},
         n_steps=r.n_steps,
         d_max=s["d_max"],
         T_d_max=s["T_d_max"],
@@ -73,7 +88,23 @@ def main(argv=None):
     ap.add_argument("--precision", default="float64", choices=["float32", "float64"])
     ap.add_argument("--dt", default="auto", help="auto, paper or seconds")
     ap.add_argument("--dx", type=float, default=4e-4)
+    ap.add_argument(
+        "--solver",
+        nargs="*",
+        default=[],
+        metavar="KEY=VALUE",
+        help="SolverConfig overrides, e.g. shift_cap=1.0 (values parsed as Python literals)",
+    )
     args = ap.parse_args(argv)
+    import ast
+
+    solver = {}
+    for item in args.solver:
+        key, _, val = item.partition("=")
+        try:
+            solver[key] = ast.literal_eval(val)
+        except (ValueError, SyntaxError):
+            solver[key] = val
     import jax
 
     if args.precision == "float64":
@@ -93,7 +124,13 @@ def main(argv=None):
     for eps in args.eps:
         for seed in args.seeds:
             rec = run(
-                eps, seed, mirror=args.mirror, precision=args.precision, dt=args.dt, dx=args.dx
+                eps,
+                seed,
+                mirror=args.mirror,
+                precision=args.precision,
+                dt=args.dt,
+                dx=args.dx,
+                solver=solver,
             )
             rec["command"] = cmd
             rec["commit"] = commit

@@ -91,7 +91,7 @@ def batch_step(
     within it per member (`rebuild`: "map" or "vmap"; None: `default_member_rebuild()`)."""
     rebuild = default_member_rebuild() if rebuild is None else rebuild
     s = jax.vmap(lambda st: it.drift(st, cfg, dt))(sts)
-    pos = jax.vmap(lambda q: list_positions(q.x, q.y, cfg))(s)
+    pos = jax.vmap(lambda q, nb: it.update_positions(q, nb.reference_position, cfg, dt))(s, nbrs)
     need = jax.vmap(lambda nb, p: needs_rebuild(nb, p, cfg))(nbrs, pos)
     rebuilt = jnp.any(need)
     if rebuild == "map":  # jax-md's cond stays a branch: only the members that moved rebuild

@@ -15,6 +15,7 @@ WALL_CONTINUITY = ("ghost", "wall")
 WALL_NORMAL_GHOST = ("mirror", "free", "unilateral")
 CONSTITUTIVE = ("tau", "log")
 NEIGHBOUR_FORMAT = ("dense", "ordered_sparse")
+TIME_SCHEME = ("midpoint", "end")
 #: Allowed values of the string-valued choices (checked here and, before any compute, by the CLI).
 CHOICE_VALUES = {
     "shift_velocity": SHIFT_VELOCITY,
@@ -23,6 +24,7 @@ CHOICE_VALUES = {
     "wall_normal_ghost": WALL_NORMAL_GHOST,
     "constitutive": CONSTITUTIVE,
     "neighbour_format": NEIGHBOUR_FORMAT,
+    "time_scheme": TIME_SCHEME,
 }
 
 
@@ -160,6 +162,7 @@ class SolverConfig:
     constitutive: str = "tau"
     neighbour_format: str = "dense"
     mirror_x: bool = False
+    time_scheme: str = "end"
 
     def __post_init__(self):
         for key, allowed in CHOICE_VALUES.items():

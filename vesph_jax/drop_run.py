@@ -60,6 +60,7 @@ SOLVER_CHOICES = {
     "constitutive": str,
     "neighbour_format": str,
     "mirror_x": bool,
+    "time_scheme": str,
 }
 #: Scene [choice] items settable with `--set KEY=VALUE` (DropImpact fields).
 SCENE_CHOICES = {
@@ -295,6 +296,12 @@ def run_drop(
         if rst["steps_per_save"] != nsp or rst["dt"] != dt:
             raise ValueError(f"{resume}: its dt / steps per save do not match this version's")
         arrays = {k: jnp.asarray(v) for k, v in rst["state"].items()}
+        missing = {f.name for f in dataclasses.fields(ParticleState)} - set(arrays)
+        if missing:
+            raise ValueError(
+                f"{resume}: its restart state lacks {sorted(missing)} (written by an older "
+                "version); run it again from the start"
+            )
         st_start = ParticleState(**arrays)
         mon = Monitor(**{k: jnp.asarray(v) for k, v in rst["monitor"].items()})
         resume_arg = (st_start, mon, rst["saves_done"])

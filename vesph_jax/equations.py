@@ -758,23 +758,26 @@ def laplacian_viscosity(prm: FluidParams):
     return jnp.where(newtonian_limit(prm), prm.eta0, prm.eta_s)
 
 
-def oldroyd_b_update(txx, txy, tyy, kxx, kxy, kyx, kyy, dt, prm: FluidParams):
+def oldroyd_b_update(txx, txy, tyy, kxx, kxy, kyx, kyy, dt, prm: FluidParams, conv=None):
     """Exponential-Euler step of the upper-convected Oldroyd-B law (spec §2 [choice]).
 
-    τⁿ⁺¹ = e^{−Δt/λ₁} τⁿ − expm1(−Δt/λ₁) [η_p (k + kᵀ) + λ₁ (k τⁿ + τⁿ kᵀ)],
-    exact for the relaxation. At λ₁ = 0 the polymer stress is 0 and its viscosity acts through
-    the Laplacian term (`laplacian_viscosity`), so a Wi = 0 run is a Newtonian η₀ run; 1/λ₁ is
-    never evaluated unguarded.
+    τⁿ⁺¹ = e^{−Δt/λ₁} τⁿ − expm1(−Δt/λ₁) [η_p (k + kᵀ) + λ₁ (k τ̄ + τ̄ kᵀ)],
+    exact for the relaxation; τ̄ = τⁿ (first order), or `conv` = (τ̄_xx, τ̄_xy, τ̄_yy), a
+    midpoint estimate, which makes the step second order for k frozen at the step's midpoint
+    (`integrator.constitutive_step`). At λ₁ = 0 the polymer stress is 0 and its viscosity acts
+    through the Laplacian term (`laplacian_viscosity`), so a Wi = 0 run is a Newtonian η₀ run;
+    1/λ₁ is never evaluated unguarded.
     """
     newt = newtonian_limit(prm)
     lam = jnp.where(newt, 1.0, prm.lam)
     decay = jnp.exp(-dt / lam)
     frac = -jnp.expm1(-dt / lam)
-    # k τ
-    ktxx = kxx * txx + kxy * txy
-    ktxy = kxx * txy + kxy * tyy
-    ktyx = kyx * txx + kyy * txy
-    ktyy = kyx * txy + kyy * tyy
+    cxx, cxy, cyy = (txx, txy, tyy) if conv is None else conv
+    # k τ̄
+    ktxx = kxx * cxx + kxy * cxy
+    ktxy = kxx * cxy + kxy * cyy
+    ktyx = kyx * cxx + kyy * cxy
+    ktyy = kyx * cxy + kyy * cyy
     eta_p = prm.eta_p
     src_xx = eta_p * 2.0 * kxx + lam * 2.0 * ktxx
     src_xy = eta_p * (kxy + kyx) + lam * (ktxy + ktyx)
@@ -807,19 +810,9 @@ def _sym_fn(l1, l2, c, s):
     return l1 * c * c + l2 * s * s, (l1 - l2) * c * s, l1 * s * s + l2 * c * c
 
 
-def oldroyd_b_update_log(txx, txy, tyy, kxx, kxy, kyx, kyy, dt, prm: FluidParams):
-    """Log-conformation step of Oldroyd-B (Fattal & Kupferman 2004, 2005): positive-definite
-    by construction [choice for high Wi, physics-spec §9].
-
-    With A = I + (λ₁/η_p) τ = R diag(a₁, a₂) Rᵀ, Ψ = log A, M̃ = Rᵀ k R, B = R diag(M̃₁₁, M̃₂₂) Rᵀ,
-    ω = (a₂ M̃₁₂ + a₁ M̃₂₁)/(a₂ − a₁), Ω = R [[0, ω], [−ω, 0]] Rᵀ (its limit taken at a₁ = a₂):
-    Ψⁿ⁺¹ = Ψⁿ + Δt [Ω Ψ − Ψ Ω + 2B + (e^{−Ψ} − I)/λ₁] (explicit Euler), A = exp Ψ, and
-    τ = (η_p/λ₁)(A − I). Exact Newtonian limit as in `oldroyd_b_update`: τ = 0 where λ₁ = 0; and
-    τ = 0 where η_p = 0 (β = 1), where A is undefined.
-    """
-    newt = newtonian_limit(prm) | (prm.eta_p <= 0)
-    lam = jnp.where(newt, 1.0, prm.lam)
-    ep = jnp.where(newt, 1.0, prm.eta_p)
+def _log_rate(txx, txy, tyy, kxx, kxy, kyx, kyy, lam, ep):
+    """Ψ = log A and dΨ/dt in the lab frame, (Ψ_xx, Ψ_xy, Ψ_yy, Ψ̇_xx, Ψ̇_xy, Ψ̇_yy), for the
+    stress τ and velocity gradient k (`oldroyd_b_update_log`)."""
     c0 = lam / ep
     l1, l2, c, s = _sym_eig(1.0 + c0 * txx, c0 * txy, 1.0 + c0 * tyy)
     tiny = jnp.finfo(txx.dtype).tiny
@@ -840,12 +833,34 @@ def oldroyd_b_update_log(txx, txy, tyy, kxx, kxy, kyx, kyy, dt, prm: FluidParams
     r11 = 2.0 * m11 + (jnp.exp(-p1) - 1.0) / lam
     r22 = 2.0 * m22 + (jnp.exp(-p2) - 1.0) / lam
     r12 = (l2 * m12 + l1 * m21) * ratio
-    # back to the lab frame, advance Ψ, exponentiate
+    # back to the lab frame
     dxx, dxy, dyy = _sym_fn(r11, r22, c, s)
     dxy = dxy + r12 * (c * c - s * s)
     dxx = dxx - 2.0 * r12 * c * s
     dyy = dyy + 2.0 * r12 * c * s
     pxx, pxy, pyy = _sym_fn(p1, p2, c, s)
+    return pxx, pxy, pyy, dxx, dxy, dyy
+
+
+def oldroyd_b_update_log(txx, txy, tyy, kxx, kxy, kyx, kyy, dt, prm: FluidParams, conv=None):
+    """Log-conformation step of Oldroyd-B (Fattal & Kupferman 2004, 2005): positive-definite
+    by construction [choice for high Wi, physics-spec §9].
+
+    With A = I + (λ₁/η_p) τ = R diag(a₁, a₂) Rᵀ, Ψ = log A, M̃ = Rᵀ k R, B = R diag(M̃₁₁, M̃₂₂) Rᵀ,
+    ω = (a₂ M̃₁₂ + a₁ M̃₂₁)/(a₂ − a₁), Ω = R [[0, ω], [−ω, 0]] Rᵀ (its limit taken at a₁ = a₂):
+    Ψⁿ⁺¹ = Ψⁿ + Δt [Ω Ψ − Ψ Ω + 2B + (e^{−Ψ} − I)/λ₁] with the bracket at τⁿ (explicit Euler) or
+    at `conv` = (τ̄_xx, τ̄_xy, τ̄_yy), a midpoint estimate (explicit midpoint rule, second order;
+    `integrator.constitutive_step`); A = exp Ψ and τ = (η_p/λ₁)(A − I). Exact Newtonian limit as
+    in `oldroyd_b_update`: τ = 0 where λ₁ = 0; and τ = 0 where η_p = 0 (β = 1), where A is
+    undefined.
+    """
+    newt = newtonian_limit(prm) | (prm.eta_p <= 0)
+    lam = jnp.where(newt, 1.0, prm.lam)
+    ep = jnp.where(newt, 1.0, prm.eta_p)
+    k = (kxx, kxy, kyx, kyy)
+    pxx, pxy, pyy, dxx, dxy, dyy = _log_rate(txx, txy, tyy, *k, lam, ep)
+    if conv is not None:
+        dxx, dxy, dyy = _log_rate(*conv, *k, lam, ep)[3:]
     pxx, pxy, pyy = pxx + dt * dxx, pxy + dt * dxy, pyy + dt * dyy
     q1, q2, cc, ss = _sym_eig(pxx, pxy, pyy)
     axx, axy, ayy = _sym_fn(jnp.exp(q1), jnp.exp(q2), cc, ss)

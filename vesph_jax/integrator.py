@@ -146,28 +146,89 @@ class Rates(NamedTuple):
     window_ok: jnp.ndarray  # the fluid–wall pairs fitted their window
 
 
+def midpoint_positions(st: ParticleState, cfg: SolverConfig, dt):
+    """x^{n+½} = x^{n+1} − ½Δt v^{n+½} of a drifted state (fluid only; walls do not move)."""
+    fluid = jnp.arange(st.n) < cfg.n_fluid
+    hdt = 0.5 * dt
+    return (
+        jnp.where(fluid, st.x - hdt * st.vx, st.x),
+        jnp.where(fluid, st.y - hdt * st.vy, st.y),
+    )
+
+
+def _pairs(x, y, idx, cfg: SolverConfig, n: int):
+    """Fluid rows and fluid–wall pairs of the list at positions (x, y): (pairs, wall pairs, ok)."""
+    if cfg.neighbour_format == "dense":
+        pr = eq.dense_pairs(x, y, idx, cfg)
+        wp, ok = eq.dense_wall_pairs(x, y, idx, cfg)
+    else:
+        pr = eq.pair_geometry(x, y, idx, cfg)
+        win, ok = eq.wall_window(idx, cfg, n, cfg.wall_pair_capacity)
+        wp = eq.pair_geometry(x, y, win, cfg)
+    return pr, wp, ok
+
+
+def constitutive_step(st: ParticleState, k, prm: FluidParams, cfg: SolverConfig, dt):
+    """τ^{n+1} from τⁿ with the velocity gradient k = (k_xx, k_xy, k_yx, k_yy) of pass 1.
+
+    `time_scheme="end"`: one exponential-Euler (or log-conformation Euler) step, the convective
+    terms at τⁿ. `"midpoint"`: a half step gives τ^{n+½}, and the full step takes the convective
+    terms (log: the whole rate) there, which with k at the step's midpoint is second order
+    (explicit midpoint rule; pointwise, no extra pair pass).
+    """
+    update = eq.oldroyd_b_update_log if cfg.constitutive == "log" else eq.oldroyd_b_update
+    tau = (st.txx, st.txy, st.tyy)
+    if cfg.time_scheme == "midpoint":
+        half = update(*tau, *k, 0.5 * dt, prm)
+        return update(*tau, *k, dt, prm, conv=half)
+    return update(*tau, *k, dt, prm)
+
+
 def evaluate(st: ParticleState, idx, prm: FluidParams, cfg: SolverConfig, dt) -> Rates:
-    """Rates at the state's positions and (half-step) velocities; ρ and τ advanced by `dt`
-    before the force is evaluated (see `equations` for the passes)."""
+    """Rates of a drifted state (positions x^{n+1}, velocities v^{n+½}, ρⁿ, τⁿ); ρ and τ are
+    advanced by `dt` before the force is evaluated (see `equations` for the passes).
+
+    `cfg.time_scheme` says where pass 1 (continuity, velocity gradient) is evaluated: "end" at
+    (x^{n+1}, v^{n+½}), and pass 2 (the force) at (x^{n+1}, v^{n+½}): first order for the
+    deformation-dependent rates and the viscous force. "midpoint" evaluates pass 1 at the
+    midpoint (x^{n+½}, v^{n+½}) and pass 2 at (x^{n+1}, ṽ^{n+1}) with the predicted velocity
+    ṽ^{n+1} = v^{n+½} + ½Δt aⁿ in its viscous term: second order (module docstring). The
+    detection sums (ρ*, C, ∇C, B) come from pass 1 in both; the minimum pair distance is taken
+    at x^{n+1}.
+    """
     n = st.x.shape[0]
     fluid = jnp.arange(n) < cfg.n_fluid
-    if cfg.neighbour_format == "dense":
-        pr = eq.dense_pairs(st.x, st.y, idx, cfg)
-        wp, ok = eq.dense_wall_pairs(st.x, st.y, idx, cfg)
+    pr, wp, ok = _pairs(st.x, st.y, idx, cfg, n)
+    mid = cfg.time_scheme == "midpoint"
+    if mid:
+        xm, ym = midpoint_positions(st, cfg, dt)
+        pr1, wp1, ok1 = _pairs(xm, ym, idx, cfg, n)
+        ok = ok & ok1
     else:
-        pr = eq.pair_geometry(st.x, st.y, idx, cfg)
-        win, ok = eq.wall_window(idx, cfg, n, cfg.wall_pair_capacity)
-        wp = eq.pair_geometry(st.x, st.y, win, cfg)
-    wv = eq.wall_velocity(wp, st.vx, st.vy, cfg)
+        pr1, wp1 = pr, wp
+    wv1 = eq.wall_velocity(wp1, st.vx, st.vy, cfg)
     detection = cfg.free_surface or cfg.shifting or cfg.gradient_correction
-    p1 = eq.pass_one(pr, wv.vx, wv.vy, st.rho, prm, cfg, detection=detection)
+    # the midpoint density ρⁿ + ½Δt (dρ/dt)^{n−½} in the volumes and the δ-term of pass 1:
+    # with ρⁿ there, the step stays first order (benchmarks/results/README.md, "Session 9")
+    rho1 = jnp.where(fluid, st.rho + 0.5 * dt * st.drho, st.rho) if mid else st.rho
+    p1 = eq.pass_one(pr1, wv1.vx, wv1.vy, rho1, prm, cfg, detection=detection)
+    if mid:
+        big = jnp.asarray(jnp.finfo(st.x.dtype).max, st.x.dtype)
+        p1 = p1._replace(min_pair=jnp.min(jnp.where(pr.valid & pr.fj, pr.r, big)))
     if cfg.gradient_correction:
         p1 = eq.correct_velocity_gradient(p1)
     rho = jnp.where(fluid, st.rho + dt * p1.drho, prm.rho0)
-    update = eq.oldroyd_b_update_log if cfg.constitutive == "log" else eq.oldroyd_b_update
-    txx, txy, tyy = update(st.txx, st.txy, st.tyy, p1.kxx, p1.kxy, p1.kyx, p1.kyy, dt, prm)
+    k = (p1.kxx, p1.kxy, p1.kyx, p1.kyy)
+    txx, txy, tyy = constitutive_step(st, k, prm, cfg, dt)
     zero = jnp.zeros_like(txx)
     txx, txy, tyy = (jnp.where(fluid, a, zero) for a in (txx, txy, tyy))
+    if mid:
+        hdt = 0.5 * dt
+        vx2 = jnp.where(fluid, st.vx + hdt * st.ax, 0.0)
+        vy2 = jnp.where(fluid, st.vy + hdt * st.ay, 0.0)
+        wv = eq.wall_velocity(wp, vx2, vy2, cfg)
+    else:
+        wv = wv1
     mg = eq.wall_pressure(wp, wv, rho, txx, txy, tyy, prm, cfg)
     nrm = eq.surface_normals(p1, prm, cfg, n) if cfg.free_surface else None
     mu = eq.laplacian_viscosity(prm)
@@ -258,6 +319,7 @@ def initialise(st: ParticleState, nbrs, prm: FluidParams, cfg: SolverConfig) -> 
         st,
         ax=jnp.where(fluid, rates.p2.ax, 0.0),
         ay=jnp.where(fluid, rates.p2.ay, 0.0),
+        drho=jnp.where(fluid, rates.p1.drho, 0.0),
         surface=rates.surface.astype(st.x.dtype),
     )
 
@@ -291,6 +353,7 @@ def advance(st: ParticleState, s: ParticleState, idx, prm: FluidParams, cfg: Sol
         vy=jnp.where(fluid, s.vy + hdt * p2.ay, 0.0),
         ax=jnp.where(fluid, p2.ax, 0.0),
         ay=jnp.where(fluid, p2.ay, 0.0),
+        drho=jnp.where(fluid, rates.p1.drho, 0.0),
         surface=rates.surface.astype(s.x.dtype),
         t=st.t + dt,
         step=st.step + 1,
@@ -301,11 +364,32 @@ def advance(st: ParticleState, s: ParticleState, idx, prm: FluidParams, cfg: Sol
     return s, rates
 
 
+def update_positions(s: ParticleState, ref, cfg: SolverConfig, dt):
+    """The (N, 2) positions (`list_positions`) a drifted state's list update is checked and, if
+    due, rebuilt at: x^{n+1}; with `time_scheme="midpoint"`, per particle whichever of x^{n+½}
+    and x^{n+1} lies farther from the list's reference positions `ref`. So jax-md rebuilds as
+    soon as either position has moved skin/2, and a list built there holds every pair within
+    the kernel support at both (they lie ½Δt|v| ≪ skin/2 apart): pass 1 at x^{n+½} never misses
+    a pair."""
+    pos = list_positions(s.x, s.y, cfg)
+    if cfg.time_scheme != "midpoint":
+        return pos
+    pm = list_positions(*midpoint_positions(s, cfg, dt), cfg)
+    box = jnp.asarray(cfg.box, pos.dtype)
+
+    def dist2(p):
+        d = p - ref
+        d = d - box * jnp.round(d / box)  # minimum image (a no-op in free space)
+        return jnp.sum(d * d, axis=-1)
+
+    return jnp.where((dist2(pm) > dist2(pos))[:, None], pm, pos)
+
+
 def step(st: ParticleState, nbrs, prm: FluidParams, cfg: SolverConfig, dt):
     """One kick-drift-kick step (see module docstring). Returns (state, nbrs, rates, rebuilt)."""
     s = drift(st, cfg, dt)
     old_ref = nbrs.reference_position
-    nbrs = nbrs.update(list_positions(s.x, s.y, cfg))
+    nbrs = nbrs.update(update_positions(s, old_ref, cfg, dt))
     rebuilt = jnp.any(nbrs.reference_position != old_ref)
     s, rates = advance(st, s, nbrs.idx, prm, cfg, dt)
     return s, nbrs, rates, rebuilt

@@ -22,6 +22,8 @@ class ParticleState(eqx.Module):
         txx, txy, tyy: polymer extra stress τ_p [Pa].
         ax, ay: acceleration of the last rate evaluation [m/s²] (the opening kick of the
             kick-drift-kick step uses it).
+        drho: dρ/dt of the last rate evaluation [kg/m³/s] (with `time_scheme="midpoint"` it
+            predicts the density at the next step's midpoint, ρⁿ + ½Δt dρ/dt).
         surface: free-surface flag of the last evaluation (1.0 surface, 0.0 not) [-].
         t: time [s] (0-d).
         step: number of steps taken (0-d int).
@@ -37,6 +39,7 @@ class ParticleState(eqx.Module):
     tyy: jnp.ndarray
     ax: jnp.ndarray
     ay: jnp.ndarray
+    drho: jnp.ndarray
     surface: jnp.ndarray
     t: jnp.ndarray
     step: jnp.ndarray
@@ -61,6 +64,7 @@ def make_state(x, y, vx, vy, rho, *, dtype) -> ParticleState:
         tyy=z,
         ax=z,
         ay=z,
+        drho=z,
         surface=z,
         t=jnp.zeros((), dtype),
         step=jnp.zeros((), jnp.int32),

@@ -18,7 +18,7 @@ ODD_FIELDS = frozenset({"x", "vx", "ax", "txy"})
 #: Per-particle fields that `unfold` completes (the saved fields of `integrator.SAVED_FIELDS`
 #: and the state's other per-particle arrays).
 PARTICLE_FIELDS = frozenset(
-    {"x", "y", "vx", "vy", "rho", "txx", "txy", "tyy", "ax", "ay", "surface"}
+    {"x", "y", "vx", "vy", "rho", "txx", "txy", "tyy", "ax", "ay", "drho", "surface"}
 )
 
 
