@@ -57,10 +57,17 @@ def test_half_drop_equals_full_drop(runs):
     dx = 1e-3
     of = _order(full.fields["x"][0], full.fields["y"][0], dx)
     oh = _order(half.fields["x"][0], half.fields["y"][0], dx)
+    # The two runs sum the same pair terms in different orders, so they differ at round-off,
+    # and in the impact the switching parts (surface flags, the shift's tangential law, the
+    # rebuild decisions) amplify that: with the second-order step the x difference grows from
+    # 6e-17 m to 6e-12 m within one save interval of the impact, and to 1.1e-10 m = 1e-7 Δx
+    # at T = 0.3 (first-order step: 3e-13 m). Before the impact the runs agree to 1e-12, after
+    # it to 1e-7 of each field's scale.
     for k in ("x", "y", "vx", "vy", "rho", "txx", "txy", "tyy", "surface"):
         a, b = full.fields[k][:, of], half.fields[k][:, oh]
         scale = max(np.abs(a).max(), 1e-30)
-        assert np.abs(a - b).max() <= 1e-9 * scale, k
+        assert np.abs(a - b)[:4].max() <= 1e-12 * scale, k
+        assert np.abs(a - b).max() <= 1e-7 * scale, k
     # the x-odd fields are not trivially zero, so the comparison above tests their parity
     for k in ("vx", "txy"):
         assert np.abs(full.fields[k][-1]).max() > 1e-3 * np.abs(full.fields["vy"][-1]).max(), k

@@ -121,6 +121,11 @@ class SolverConfig:
             x-gravity, symmetric initial state), such as the drop impact; needs the dense list,
             a box symmetric about x = 0, and no periodicity in x. Results are the symmetric
             solution, which a full run follows until round-off breaks its symmetry.
+        time_scheme: where the kick-drift-kick step takes the continuity and constitutive
+            rates and the viscous force [choice]: "midpoint" (second order: pass 1 at x^{n+½}
+            with the predicted midpoint density, the force with the predicted v^{n+1}, a
+            midpoint constitutive step) or "end" (first order: pass 1 at x^{n+1} with ρⁿ, the
+            force with v^{n+½}; the scheme of sessions 1–8); see `integrator`.
         n_wall: number of wall particles (they follow the fluid particles).
         wall_pairs_per_particle: static size of the fluid–wall pair window per wall particle
             (on an undisturbed lattice a top-layer wall particle has 10 fluid neighbours within 2h
@@ -162,7 +167,7 @@ class SolverConfig:
     constitutive: str = "tau"
     neighbour_format: str = "dense"
     mirror_x: bool = False
-    time_scheme: str = "end"
+    time_scheme: str = "midpoint"
 
     def __post_init__(self):
         for key, allowed in CHOICE_VALUES.items():

@@ -9,7 +9,9 @@ small passes over the fluid–wall pairs only (physics-spec §2 "cost note"):
 * **pass 1** (`pass_one`): continuity dρ/dt and velocity gradient k (with v_g for wall
   neighbours; continuity optionally with the wall's own velocity), summation density ρ*, concentration C and ∇C, the kernel-gradient correction
   matrix L = B⁻¹, the minimum fluid–fluid pair distance. Then ρ^{n+1} and τ^{n+1} are advanced
-  (`integrator.step`), so the force below sees the new density and stress.
+  (`integrator.step`), so the force below sees the new density and stress. With the default
+  `time_scheme="midpoint"` this pass and wall pass a run on the pairs at the step's midpoint
+  positions, the rest at x^{n+1} (`integrator.evaluate`).
 * **wall pass b** (`wall_pressure`): p_w = Σ_f [p_f + ρ_f g·(x_w − x_f)] W_wf / Σ_f W_wf from
   ρ^{n+1}, and τ_w (Shepard) from τ^{n+1}.
 * between passes: surface candidates and normals (`surface_normals`).

@@ -1,21 +1,32 @@
 """Time integration: the kick-drift-kick step, save intervals, chunked rollouts.
 
-The step (a leap-frog of the kick-drift-kick family with one rate evaluation per step):
+The step (a leap-frog of the kick-drift-kick family with one rate evaluation, two pair passes,
+per step; `SolverConfig.time_scheme`, spec §5 [choice]):
 
 1. kick   v^{n+½} = vⁿ + ½Δt aⁿ                       (aⁿ stored from the previous evaluation)
 2. drift  x^{n+1} = xⁿ + Δt v^{n+½}                    (fluid only; periodic wrap)
-3. pass 1 at (x^{n+1}, v^{n+½}): dρ/dt and k; then ρ^{n+1} = ρⁿ + Δt dρ/dt and
-   τ^{n+1} = exponential-Euler(τⁿ, k, Δt)  (continuity and constitutive law advanced here)
-4. pass 2 at (x^{n+1}, v^{n+½}, ρ^{n+1}, τ^{n+1}): a^{n+1}
+3. pass 1: dρ/dt and the velocity gradient k; then ρ^{n+1} = ρⁿ + Δt dρ/dt and
+   τ^{n+1} from τⁿ and k (`constitutive_step`): the continuity and constitutive laws are
+   advanced here, as positions, with rates at
+   - "midpoint" (default): (x^{n+½}, v^{n+½}, ρ^{n+½}), x^{n+½} = x^{n+1} − ½Δt v^{n+½} and
+     ρ^{n+½} = ρⁿ + ½Δt (dρ/dt)^{n−½} (the stored rate of the previous step), and a midpoint
+     constitutive step (τ at n+½ from a half step, then the full step with the convective terms
+     there);
+   - "end": (x^{n+1}, v^{n+½}, ρⁿ), and the convective terms at τⁿ;
+4. pass 2 at (x^{n+1}, ρ^{n+1}, τ^{n+1}): a^{n+1}, with the viscous term's velocities at the
+   predicted ṽ^{n+1} = v^{n+½} + ½Δt aⁿ ("midpoint") or at v^{n+½} ("end");
 5. kick   v^{n+1} = v^{n+½} + ½Δt a^{n+1}
 6. particle shifting δr with Taylor correction of v, ρ, τ (spec §4), using ∇C and normals of this
    step's pass 1 and surface flags of this step's pass 2; the near-surface band uses the previous
    step's surface flags (lagged by one step, [choice]).
 
-(x, ρ, τ) play the role of positions, drifted with v^{n+½}, and the force sees all three at n+1, as
-in velocity Verlet. The continuity and constitutive rates are taken at the *end* positions x^{n+1}
-(not at x^{n+½}), so the scheme is first order in ρ and τ (and through them in x, v) for
-deformation-dependent rates; positions and velocities are second order for a pure body force.
+"midpoint" is second order in time and "end" first order: each rate that "end" takes half a step
+off (the deformation rates at x^{n+1}, the volumes and density diffusion at ρⁿ, the viscous force
+at v^{n+½}) costs one order. Measured on the drop impact with shifting off
+(`benchmarks/time_order.py`, `tests/test_time_scheme.py`): observed orders 2.0–2.1 and 1.1–1.2,
+and at the automatic Δt the midpoint error is ~250× smaller, for a 7 % dearer step (pass 1 has
+its own pair geometry). The shift itself is a first-order splitting whose surface flags and cap
+switch discontinuously, so with shifting on the difference between two Δt is not smooth in Δt.
 
 Failures are detected every step and carried out as bits of an error code with the step at which
 they first occurred: non-finite values, det A ≤ 0, neighbour-list overflow, a particle leaving the
