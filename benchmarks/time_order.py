@@ -62,9 +62,9 @@ def order_study(dx, t_end, factors, scheme, shifting):
     errs = []
     for f in factors[:-1]:
         errs.append({k: float(np.sqrt(np.mean((res[f][k] - ref[k]) ** 2))) for k in FIELDS})
-    for a, b in zip(errs, errs[1:]):
+    for a, b in zip(errs[:-1], errs[1:], strict=True):
         b["order"] = {k: float(np.log2(a[k] / b[k])) for k in FIELDS if b[k] > 0}
-    return dict(runs=runs, errors=dict(zip(map(str, factors[:-1]), errs)))
+    return dict(runs=runs, errors=dict(zip(map(str, factors[:-1]), errs, strict=True)))
 
 
 def cost_study(precision, rounds):
