@@ -166,6 +166,13 @@ class RunOptions:
 #: c = 12.5. The Lind et al. (2012) anti-clumping term in the shift (R = 0.2) removes the pairing of
 #: the compressed lattice columns and the cavity under the rim (min pair distance 0.13 Δx → 0.54 Δx,
 #: d_max 2.387 → 2.276, d_min 2.24 (T ≤ 3) → 1.973, float32, same case).
+#: With the second-order step (`time_scheme="midpoint"`, session 9) the impact paired particles
+#: at the spreading edge (min pair 0.455 Δx at T = 1.38, every run of an ensemble of six) at
+#: α = 0.1: the first-order step had damped that at the automatic Δt, and it paired them as
+#: well at the paper's Δt (0.459 Δx). α = 0.3 keeps the pairs apart at Δx = 4e-4 (0.52–0.54 Δx,
+#: four runs; α = 0.2: 0.54 in one run), with d_max 2.251 (α = 0.1: 2.277, α = 0.2: 2.291);
+#: at Δx = 2.5e-4 α = 0.3 gives d_max 2.269 and min pair 0.472 Δx in the recoil (α = 0.2:
+#: 2.299 and 0.417) (benchmarks/results/README.md, "Session 9").
 #: The drop impact is symmetric about x = 0, so it runs as one half with mirror images
 #: (`mirror_x`; `mirror_x=False` runs the whole drop): the same solution (a whole run stays
 #: symmetric to 1e-10 through the recoil, tests/test_mirror.py) at 1.5–1.9× the speed at 4e-4.
@@ -173,7 +180,7 @@ DROP_SOLVER_DEFAULTS = {
     "shift_velocity": "relative",
     "wall_continuity": "wall",
     "artificial_stress": True,
-    "artificial_viscosity": 0.1,
+    "artificial_viscosity": 0.3,
     "shift_anticlump": 0.2,
     "mirror_x": True,
 }

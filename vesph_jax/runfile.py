@@ -13,7 +13,7 @@
 
     [set]                  # the --set KEY=VALUE items (scene, solver and run choices)
     shift_a = 5.0
-    artificial_viscosity = 0.1
+    artificial_viscosity = 0.3
 
 `vesph run --config run.toml` reads it; flags given on the command line override the file. An
 unknown key is an error with a did-you-mean. Every run writes its *resolved* configuration (every
@@ -160,10 +160,13 @@ def stored_configuration(text: str, source: str) -> tuple[dict, dict]:
 
     Files written before `mirror_x` existed ran the whole drop; their configuration has no
     `mirror_x` key, and reading it as today's default (the half drop) would run another
-    model, so a missing key means `mirror_x = false`.
+    model, so a missing key means `mirror_x = false`. Likewise files written before
+    `time_scheme` existed (session 9) ran the first-order step: a missing key means
+    `time_scheme = "end"`.
     """
     flags, settings = parse_text(text, source)
     settings.setdefault("mirror_x", False)
+    settings.setdefault("time_scheme", "end")
     return flags, settings
 
 
