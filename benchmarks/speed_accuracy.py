@@ -42,11 +42,16 @@ def _reference(conv, q):
 
 
 #: Δx ladders of the validation case: the half drop with mirror images (the default since
-#: session 6; the reference), the same ladder run with session 7's code (before the fused row
-#: sums of session 8: the same solution to round-off, a slower step), and the whole drop of
-#: session 4 (all float64, stable Δt)
+#: session 6; the reference) with today's code (the second-order step of session 9, α = 0.3), the
+#: same ladder with session 8's first-order step and α = 0.1, with session 7's code (before the
+#: fused row sums of session 8: the same solution as session 8 to round-off, a slower step), and
+#: the whole drop of session 4 (all float64, stable Δt)
 LADDERS = (
     ("drop_convergence_validation.json", "Δx, half drop (default)"),
+    (
+        "drop_convergence_validation_s8_half.json",
+        "Δx, half drop (session 8: first-order step, α = 0.1)",
+    ),
     (
         "drop_convergence_validation_s7_half.json",
         "Δx, half drop (session 7 code: slower step)",
@@ -55,8 +60,8 @@ LADDERS = (
 )
 #: single validation runs at Δx = 4e-4 (`validation.py`): float32 against float64
 SINGLE_RUNS = (
-    ("validation_dx0.0004_s8_f64.json", "precision, half drop, Δx 4e-4", "float64"),
-    ("validation_dx0.0004_s8_f32.json", "precision, half drop, Δx 4e-4", "float32"),
+    ("validation_dx0.0004_s9_f64.json", "precision, half drop, Δx 4e-4", "float64"),
+    ("validation_dx0.0004_s9_f32.json", "precision, half drop, Δx 4e-4", "float32"),
 )
 
 
@@ -132,6 +137,9 @@ def single_run_scatter():
         and r["mirror_x"]
         and r["precision"] == "float64"
         and r["dt_policy"] == "auto"
+        # today's model: the records of session 9 on (which carry the solver overrides) with
+        # none (earlier records ran the first-order step and α = 0.1)
+        and r.get("solver") == {}
     ]
     if len(runs) < 2:
         return None

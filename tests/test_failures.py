@@ -3,7 +3,7 @@
 
 The failure modes are those of the stability map (`benchmarks/stability_map.py`): non-finite
 values, loss of positive-definiteness of the conformation tensor, a particle leaving the
-neighbour-search box; each is provoked here on a coarse drop, and a time step far above the
+neighbour-search box, a step longer than the neighbour list's skin; each is provoked here on a coarse drop, and a time step far above the
 stable one (spec §5) must end in one of them, with the failure recorded in the run's file.
 """
 
@@ -64,6 +64,17 @@ def test_particle_leaving_the_box(drop):
     _, cfg, st, *_ = drop
     err = _fails(drop, vy=st.vy.at[0].set(200.0))
     assert err.code & it.ERR_LEFT_BOX and "left the neighbour-search box" in err.cause
+
+
+def test_step_longer_than_the_skin(drop):
+    """With the midpoint step a particle that moves more than skin·Δx in one step could meet a
+    pair the list lacks (`integrator.update_positions`): the run ends at that step."""
+    scene, cfg, st, prm, dt, *_ = drop
+    assert cfg.time_scheme == "midpoint"
+    v = 1.5 * cfg.skin * cfg.dx / dt  # Δt·|v| = 1.5 skin·Δx
+    err = _fails(drop, vx=st.vx.at[0].set(v))
+    assert err.code & it.ERR_STEP_LENGTH and "in one step" in err.cause
+    assert err.step == 1
 
 
 def test_too_large_time_step_fails_loudly(tmp_path):

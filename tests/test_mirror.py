@@ -61,8 +61,8 @@ def test_half_drop_equals_full_drop(runs):
     # and in the impact the switching parts (surface flags, the shift's tangential law, the
     # rebuild decisions) amplify that: with the second-order step the x difference grows from
     # 6e-17 m to 6e-12 m within one save interval of the impact, and to 1.1e-10 m = 1e-7 Δx
-    # at T = 0.3 (first-order step: 3e-13 m). Before the impact the runs agree to 1e-12, after
-    # it to 1e-7 of each field's scale.
+    # at T = 0.3 (first-order step: 3e-13 m). Through T = 0.15 (saves 0–3; contact at T ≈ 0.06)
+    # the runs agree to 1e-12, to the end to 1e-7 of each field's scale (a parity bug is O(1)).
     for k in ("x", "y", "vx", "vy", "rho", "txx", "txy", "tyy", "surface"):
         a, b = full.fields[k][:, of], half.fields[k][:, oh]
         scale = max(np.abs(a).max(), 1e-30)

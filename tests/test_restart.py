@@ -95,3 +95,47 @@ def test_killed_run_is_readable_and_resumable(tmp_path):
     with h5py.File(out) as f:
         assert f["series/T"].shape[0] == 31
         assert "summary" in f and "status" not in f.attrs
+
+
+def _interrupted(path, opts):
+    def interrupt(done, total, t):
+        if done == 2:
+            raise _Stop
+
+    with pytest.raises(_Stop):
+        run_drop(opts, progress=interrupt, checkpoint=str(path))
+
+
+def _make_pre_session9(path):
+    """Turn an interrupted run file into one as a version before session 9 wrote it: no
+    `drho` in the restart state and no `time_scheme` in the stored configuration."""
+    with h5py.File(path, "r+") as f:
+        del f["restart/state/drho"]
+        text = f.attrs["config_toml"]
+        text = text.decode() if isinstance(text, bytes) else str(text)
+        lines = [ln for ln in text.splitlines() if not ln.startswith("time_scheme")]
+        assert len(lines) == len(text.splitlines()) - 1
+        f.attrs["config_toml"] = "\n".join(lines) + "\n"
+
+
+def test_resume_of_a_pre_session9_file(tmp_path):
+    """An old file ran the first-order step: it resumes with it (its state needs no dρ/dt) and
+    equals the uninterrupted first-order run; a midpoint-step file without dρ/dt is refused."""
+    opts = dict(OPTS, solver={"time_scheme": "end"})
+    full = run_drop(RunOptions(**opts))
+    path = tmp_path / "old.h5"
+    _interrupted(path, RunOptions(**opts))
+    _make_pre_session9(path)
+    resumed = run_drop(None, resume=str(path))
+    assert resumed.solver_config.time_scheme == "end"
+    for name in ("x", "vy", "rho", "txx"):
+        a, b = resumed.fields[name], full.fields[name]
+        np.testing.assert_allclose(
+            a, b, rtol=0, atol=1e-12 * (np.abs(b).max() + 1e-30), err_msg=name
+        )
+    mid = tmp_path / "mid.h5"
+    _interrupted(mid, RunOptions(**OPTS))
+    with h5py.File(mid, "r+") as f:
+        del f["restart/state/drho"]
+    with pytest.raises(ValueError, match=r"lacks \['drho'\]"):
+        run_drop(None, resume=str(mid))

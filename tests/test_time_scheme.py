@@ -56,8 +56,9 @@ def impact_errors():
 def test_observed_order_in_time(impact_errors, scheme):
     err = impact_errors[scheme]
     for k in ("x", "y", "vx", "vy", "rho", "txx"):
-        # against a reference at Δt/16 the ratio for order p is (1 − 16^−p)/(2^−p − 16^−p):
-        # 1.87 for p = 1 (2.14 for the next pair), 4.27 for p = 2 (4.6 for the next pair)
+        # against a reference at Δt/16 the ratio of successive errors for order p is
+        # (1 − 16^−p)/(2^−p − 16^−p): 2.14 for p = 1 (2.33 for the next pair), 4.05 for p = 2
+        # (4.2 for the next pair); measured 2.16–2.18 / 2.34–2.35 and 4.06–4.10 / 4.20–4.32
         r1, r2 = err[1][k] / err[2][k], err[2][k] / err[4][k]
         if scheme == "midpoint":
             assert r1 > 3.3 and r2 > 3.3, (k, r1, r2)
@@ -108,24 +109,39 @@ def test_constitutive_step_orders(form):
 def test_update_positions_take_the_farther_of_midpoint_and_end():
     """The list update is checked at whichever of x^{n+½} and x^{n+1} moved farther from the
     reference, so a rebuild is due when either has moved skin/2."""
-    x = jnp.array([0.0, 1.0, 2.0])
+    # velocities +1, −1, 0, +1 (m/s), Δt = 0.2 s: midpoints x − 0.1 v
+    x = jnp.array([0.0, 1.0, 2.0, 3.0])
     st = types.SimpleNamespace(
-        x=x, y=jnp.zeros(3), vx=jnp.array([1.0, -1.0, 0.0]), vy=jnp.zeros(3), n=3
+        x=x, y=jnp.zeros(4), vx=jnp.array([1.0, -1.0, 0.0, 1.0]), vy=jnp.zeros(4), n=4
     )
-    cfg = SolverConfig(dx=0.1, n_fluid=3, box=(10.0, 10.0), origin=(-5.0, -5.0))
+    cfg = SolverConfig(dx=0.1, n_fluid=4, box=(10.0, 10.0), origin=(-5.0, -5.0))
     dt = 0.2
-    # references: particle 0 ahead of its end position, 1 at its end position, 2 anywhere
-    ref = list_positions(jnp.array([0.3, 1.0, 2.0]), jnp.zeros(3), cfg)
+    # references: 0 ahead of its end (the midpoint is farther), 1 at its end (midpoint
+    # farther), 3 behind its midpoint (the end is farther)
+    ref = list_positions(jnp.array([0.3, 1.0, 2.0, 2.8]), jnp.zeros(4), cfg)
     end_cfg = dataclasses.replace(cfg, time_scheme="end")
     mid_cfg = dataclasses.replace(cfg, time_scheme="midpoint")
     np.testing.assert_array_equal(
         integrator.update_positions(st, ref, end_cfg, dt), list_positions(st.x, st.y, cfg)
     )
-    got = np.asarray(integrator.update_positions(st, ref, mid_cfg, dt))
-    xm = np.asarray(x - 0.5 * dt * st.vx)  # midpoints −0.1, 1.1, 2.0
-    # particle 0: end 0.0 is 0.3 from the reference, midpoint −0.1 is 0.4: the midpoint
-    assert got[0, 0] == pytest.approx(xm[0] + 5.0)
-    # particle 1: end 1.0 is at the reference, midpoint 1.1 is 0.1 away: the midpoint
-    assert got[1, 0] == pytest.approx(xm[1] + 5.0)
-    # particle 2 does not move: either
-    assert got[2, 0] == pytest.approx(2.0 + 5.0)
+    got = np.asarray(integrator.update_positions(st, ref, mid_cfg, dt))[:, 0] - 5.0
+    np.testing.assert_allclose(got, [-0.1, 1.1, 2.0, 3.0], atol=1e-12)
+
+    # periodic in x: positions and distances in the box frame, through the edge at x = L = 4:
+    # the midpoint (−0.05) wraps to 3.95, at the reference; the end (0.05) is 0.1 from it
+    per = SolverConfig(dx=0.1, n_fluid=1, box=(4.0, 4.0), periodic_x=True)
+    one = types.SimpleNamespace(
+        x=jnp.array([0.05]), y=jnp.array([1.0]), vx=jnp.array([1.0]), vy=jnp.zeros(1), n=1
+    )
+    ref_p = list_positions(jnp.array([3.95]), jnp.array([1.0]), per)
+    got = np.asarray(integrator.update_positions(one, ref_p, per, 0.2))
+    np.testing.assert_allclose(got[0, 0], 0.05, atol=1e-12)
+
+    # mirror images (2N list positions): an image takes the same choice as its particle
+    mir = SolverConfig(dx=0.1, n_fluid=4, box=(10.0, 10.0), origin=(-5.0, -5.0), mirror_x=True)
+    x2 = jnp.array([0.5, 1.0, 2.0, 3.0])
+    st2 = types.SimpleNamespace(x=x2, y=jnp.zeros(4), vx=st.vx, vy=st.vy, n=4)
+    ref2 = list_positions(jnp.array([0.8, 1.0, 2.0, 2.8]), jnp.zeros(4), mir)
+    got = np.asarray(integrator.update_positions(st2, ref2, mir, dt))[:, 0] - 5.0
+    want = np.array([0.4, 1.1, 2.0, 3.0])
+    np.testing.assert_allclose(got, np.concatenate([want, -want]), atol=1e-12)

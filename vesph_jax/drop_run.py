@@ -174,8 +174,10 @@ class RunOptions:
 #: at Δx = 2.5e-4 α = 0.3 gives d_max 2.269 and min pair 0.472 Δx in the recoil (α = 0.2:
 #: 2.299 and 0.417) (benchmarks/results/README.md, "Session 9").
 #: The drop impact is symmetric about x = 0, so it runs as one half with mirror images
-#: (`mirror_x`; `mirror_x=False` runs the whole drop): the same solution (a whole run stays
-#: symmetric to 1e-10 through the recoil, tests/test_mirror.py) at 1.5–1.9× the speed at 4e-4.
+#: (`mirror_x`; `mirror_x=False` runs the whole drop): the same solution at 1.5–1.9× the speed
+#: at 4e-4 (tests/test_mirror.py: a coarse half and whole drop agree to 1e-12 of each field's
+#: scale through the start of the impact, and to 1e-7 after it, where the switching parts of the
+#: method amplify the round-off of their different summation orders).
 DROP_SOLVER_DEFAULTS = {
     "shift_velocity": "relative",
     "wall_continuity": "wall",
@@ -303,6 +305,9 @@ def run_drop(
         if rst["steps_per_save"] != nsp or rst["dt"] != dt:
             raise ValueError(f"{resume}: its dt / steps per save do not match this version's")
         arrays = {k: jnp.asarray(v) for k, v in rst["state"].items()}
+        if "drho" not in arrays and cfg.time_scheme == "end":
+            # written before session 9 (no stored dρ/dt): the first-order step never reads it
+            arrays["drho"] = jnp.zeros_like(arrays["rho"])
         missing = {f.name for f in dataclasses.fields(ParticleState)} - set(arrays)
         if missing:
             raise ValueError(

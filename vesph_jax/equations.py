@@ -1,8 +1,8 @@
 """The SPH equations: wall extrapolation, summation density, free-surface detection, continuity,
 velocity gradient, the momentum equation and the Oldroyd-B stress update.
 
-One rate evaluation at (x^{n+1}, v^{n+½}) is two fused passes over all neighbour pairs plus two
-small passes over the fluid–wall pairs only (physics-spec §2 "cost note"):
+One rate evaluation of a step (`integrator.evaluate`) is two fused passes over all neighbour pairs
+plus small passes over the fluid–wall pairs only (physics-spec §2 "cost note"):
 
 * **wall pass a** (`wall_velocity`): Shepard sums Σ_f W_wf, Σ_f v_f W_wf → ghost velocities
   v_g = 2 v_wall − ṽ_w of the Adami, Hu & Adams (2012) no-slip wall.
@@ -11,7 +11,8 @@ small passes over the fluid–wall pairs only (physics-spec §2 "cost note"):
   matrix L = B⁻¹, the minimum fluid–fluid pair distance. Then ρ^{n+1} and τ^{n+1} are advanced
   (`integrator.step`), so the force below sees the new density and stress. With the default
   `time_scheme="midpoint"` this pass and wall pass a run on the pairs at the step's midpoint
-  positions, the rest at x^{n+1} (`integrator.evaluate`).
+  positions with v^{n+½}, and wall pass a runs again at x^{n+1} with the predicted v^{n+1} for
+  pass 2 (`integrator.evaluate`); with "end" everything is at x^{n+1} with v^{n+½}.
 * **wall pass b** (`wall_pressure`): p_w = Σ_f [p_f + ρ_f g·(x_w − x_f)] W_wf / Σ_f W_wf from
   ρ^{n+1}, and τ_w (Shepard) from τ^{n+1}.
 * between passes: surface candidates and normals (`surface_normals`).

@@ -20,13 +20,19 @@ per step; `SolverConfig.time_scheme`, spec §5 [choice]):
    step's pass 1 and surface flags of this step's pass 2; the near-surface band uses the previous
    step's surface flags (lagged by one step, [choice]).
 
+With "midpoint" the shift's ∇C, the detection sums and the normals come from pass 1 at x^{n+½}
+(half a step behind the positions they shift, [choice]); the Monaghan artificial viscosity and the
+wall's ghost velocities of pass 2 also use ṽ^{n+1}.
+
 "midpoint" is second order in time and "end" first order: each rate that "end" takes half a step
 off (the deformation rates at x^{n+1}, the volumes and density diffusion at ρⁿ, the viscous force
 at v^{n+½}) costs one order. Measured on the drop impact with shifting off
-(`benchmarks/time_order.py`, `tests/test_time_scheme.py`): observed orders 2.0–2.1 and 1.1–1.2,
-and at the automatic Δt the midpoint error is ~250× smaller, for a 7 % dearer step (pass 1 has
-its own pair geometry). The shift itself is a first-order splitting whose surface flags and cap
-switch discontinuously, so with shifting on the difference between two Δt is not smooth in Δt.
+(`benchmarks/time_order.py`, `tests/test_time_scheme.py`): observed orders 1.5–2.6 per halving
+(2.00–2.09 for v and ρ) against 0.9–1.25, and at the automatic Δt the midpoint error is 22× (ρ)
+to 380× (x) smaller, for a 10 % dearer step (pass 1 and wall pass a have their own pair
+geometry; benchmarks/results/README.md, "Session 9"). The shift itself is a first-order
+splitting whose surface flags and cap switch discontinuously, so with shifting on the
+difference between two Δt is not smooth in Δt.
 
 Failures are detected every step and carried out as bits of an error code with the step at which
 they first occurred: non-finite values, det A ≤ 0, neighbour-list overflow, a particle leaving the
@@ -66,6 +72,7 @@ ERR_CONFORMATION = 2
 ERR_OVERFLOW = 4
 ERR_LEFT_BOX = 8
 ERR_WALL_WINDOW = 16
+ERR_STEP_LENGTH = 32
 WARN_SPEED = 1
 WARN_MACH = 2
 
@@ -76,6 +83,9 @@ ERROR_NAMES = {
     ERR_LEFT_BOX: "a particle left the neighbour-search box",
     ERR_WALL_WINDOW: "more fluid-wall pairs than the static wall-pair window (sparse lists) or "
     "wall-row slots (dense lists) hold (raise SolverConfig.wall_pairs_per_particle)",
+    ERR_STEP_LENGTH: "a particle moved more than skin·Δx in one step (Δt·|v| > skin·Δx): the "
+    "midpoint and end positions of the step could hold pairs the neighbour list lacks "
+    "(lower Δt or raise SolverConfig.skin)",
 }
 
 
@@ -155,6 +165,7 @@ class Rates(NamedTuple):
     rho: jnp.ndarray  # ρ^{n+1}
     tau: tuple  # τ^{n+1}
     window_ok: jnp.ndarray  # the fluid–wall pairs fitted their window
+    step_ok: jnp.ndarray  # Δt·max|v^{n+½}| ≤ skin·Δx (`update_positions`; always True for "end")
 
 
 def midpoint_positions(st: ParticleState, cfg: SolverConfig, dt):
@@ -248,7 +259,15 @@ def evaluate(st: ParticleState, idx, prm: FluidParams, cfg: SolverConfig, dt) ->
         surface = nrm.candidate & (nrm.singular | (nrm.scan & ~p2.occupied))
     else:
         surface = jnp.zeros((n,), bool)
-    return Rates(p1, mg, nrm, p2, surface, pr, rho, (txx, txy, tyy), ok)
+    if mid:
+        # `update_positions`: the list holds every pair at both positions of the step only if
+        # ½Δt(|v_i| + |v_j|) ≤ skin·Δx
+        vmax2 = jnp.max(jnp.where(fluid, st.vx * st.vx + st.vy * st.vy, 0.0))
+        reach = cfg.skin * cfg.dx
+        step_ok = jax.lax.stop_gradient(dt * dt * vmax2 <= reach * reach)
+    else:
+        step_ok = jnp.ones((), bool)
+    return Rates(p1, mg, nrm, p2, surface, pr, rho, (txx, txy, tyy), ok, step_ok)
 
 
 def _safe_norm(ax, ay):
@@ -262,7 +281,7 @@ def shift(st: ParticleState, rates: Rates, prm: FluidParams, cfg: SolverConfig, 
 
     δr = −A h |v| Δt ∇C (interior), −A h |v| Δt (I − n⊗n) ∇C at the surface and in the band,
     |δr| ≤ shift_cap Δx; then φ ← φ + δr·∇φ for v, ρ, τ (spec §4). ∇C and n are this step's
-    (pass 1 at x^{n+1}); |v| is |v^{n+1}| or |v^{n+1} − v̄| (`shift_velocity`). ∇v is the pass-1
+    pass 1's (at x^{n+½} with `time_scheme="midpoint"`, at x^{n+1} with "end"); |v| is |v^{n+1}| or |v^{n+1} − v̄| (`shift_velocity`). ∇v is the pass-1
     velocity gradient k (of v^{n+½}, B-corrected when `gradient_correction` is on); ∇ρ and ∇τ are
     the uncorrected pass-2 sums of ρ^{n+1} and τ^{n+1}.
     """
@@ -323,7 +342,8 @@ def _wrap(st: ParticleState, cfg: SolverConfig) -> ParticleState:
 
 
 def initialise(st: ParticleState, nbrs, prm: FluidParams, cfg: SolverConfig) -> ParticleState:
-    """Fill the stored acceleration and surface flags of a fresh state (one evaluation, Δt = 0)."""
+    """Fill the stored acceleration, dρ/dt and surface flags of a fresh state (one evaluation,
+    Δt = 0)."""
     fluid = jnp.arange(st.n) < cfg.n_fluid
     rates = evaluate(st, nbrs.idx, prm, cfg, jnp.zeros((), st.x.dtype))
     return dataclasses.replace(
@@ -380,8 +400,10 @@ def update_positions(s: ParticleState, ref, cfg: SolverConfig, dt):
     due, rebuilt at: x^{n+1}; with `time_scheme="midpoint"`, per particle whichever of x^{n+½}
     and x^{n+1} lies farther from the list's reference positions `ref`. So jax-md rebuilds as
     soon as either position has moved skin/2, and a list built there holds every pair within
-    the kernel support at both (they lie ½Δt|v| ≪ skin/2 apart): pass 1 at x^{n+½} never misses
-    a pair."""
+    the kernel support at both as long as ½Δt(|v_i| + |v_j|) ≤ skin·Δx (the two positions lie
+    ½Δt|v| apart). `evaluate` flags a step with Δt·max|v| > skin·Δx, which ends the run
+    (`ERR_STEP_LENGTH`). At the automatic acoustic Δt = 0.25 h/(c + v_bound), h = 1.5 Δx and
+    skin 0.5 Δx, that needs |v| > 1.33 (c + v_bound)."""
     pos = list_positions(s.x, s.y, cfg)
     if cfg.time_scheme != "midpoint":
         return pos
@@ -433,6 +455,7 @@ def _checks(s: ParticleState, nbrs, rates: Rates, prm, cfg: SolverConfig, v_boun
     code = code | jnp.where(min_det > 0, 0, ERR_CONFORMATION)
     code = code | jnp.where(did_overflow(nbrs), ERR_OVERFLOW, 0)
     code = code | jnp.where(rates.window_ok, 0, ERR_WALL_WINDOW)
+    code = code | jnp.where(rates.step_ok, 0, ERR_STEP_LENGTH)
     if cfg.check_box:
         px = s.x - cfg.origin[0]
         py = s.y - cfg.origin[1]
@@ -568,6 +591,7 @@ def raise_if_failed(x, mons: Monitor):
     x = eqx.error_if(x, (err & ERR_CONFORMATION) != 0, "det A <= 0 in the rollout")
     x = eqx.error_if(x, (err & ERR_LEFT_BOX) != 0, "a particle left the neighbour box")
     x = eqx.error_if(x, (err & ERR_WALL_WINDOW) != 0, "fluid-wall pair window too small")
+    x = eqx.error_if(x, (err & ERR_STEP_LENGTH) != 0, "a particle moved skin·Δx in one step")
     return x
 
 

@@ -13,7 +13,7 @@
 
     [set]                  # the --set KEY=VALUE items (scene, solver and run choices)
     shift_a = 5.0
-    artificial_viscosity = 0.3
+    artificial_viscosity = 0.2
 
 `vesph run --config run.toml` reads it; flags given on the command line override the file. An
 unknown key is an error with a did-you-mean. Every run writes its *resolved* configuration (every
