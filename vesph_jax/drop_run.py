@@ -167,10 +167,11 @@ class RunOptions:
 #: the compressed lattice columns and the cavity under the rim (min pair distance 0.13 Δx → 0.54 Δx,
 #: d_max 2.387 → 2.276, d_min 2.24 (T ≤ 3) → 1.973, float32, same case).
 #: With the second-order step (`time_scheme="midpoint"`, session 9) the impact paired particles
-#: at the spreading edge (min pair 0.455 Δx at T = 1.38, every run of an ensemble of six) at
+#: at the spreading edge (min pair 0.455 Δx at T ≈ 1.4, every run of an ensemble of six) at
 #: α = 0.1: the first-order step had damped that at the automatic Δt, and it paired them as
 #: well at the paper's Δt (0.459 Δx). α = 0.3 keeps the pairs apart at Δx = 4e-4 (0.52–0.54 Δx,
-#: four runs; α = 0.2: 0.54 in one run), with d_max 2.251 (α = 0.1: 2.277, α = 0.2: 2.291);
+#: six runs; α = 0.2: 0.54 in one run), with d_max 2.252 (single runs on the exact lattice;
+#: α = 0.1: 2.277, α = 0.2: 2.291);
 #: at Δx = 2.5e-4 α = 0.3 gives d_max 2.269 and min pair 0.472 Δx in the recoil (α = 0.2:
 #: 2.299 and 0.417) (benchmarks/results/README.md, "Session 9").
 #: The drop impact is symmetric about x = 0, so it runs as one half with mirror images
