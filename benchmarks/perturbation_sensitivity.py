@@ -93,18 +93,14 @@ def main(argv=None):
         nargs="*",
         default=[],
         metavar="KEY=VALUE",
-        help="SolverConfig overrides, e.g. shift_cap=1.0 (values parsed as Python literals)",
+        help="SolverConfig overrides, e.g. shift_cap=1.0 (the solver keys of `vesph run --set`)",
     )
     args = ap.parse_args(argv)
-    import ast
+    from vesph_jax.cli import parse_settings
 
-    solver = {}
-    for item in args.solver:
-        key, _, val = item.partition("=")
-        try:
-            solver[key] = ast.literal_eval(val)
-        except (ValueError, SyntaxError):
-            solver[key] = val
+    scene_set, solver, run_set = parse_settings(args.solver)
+    if scene_set or run_set:
+        ap.error(f"--solver takes SolverConfig keys only, got {sorted({**scene_set, **run_set})}")
     import jax
 
     if args.precision == "float64":

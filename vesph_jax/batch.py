@@ -41,6 +41,7 @@ from .neighbours import (
     list_arrays,
     list_positions,
     list_template,
+    moved2,
     neighbour_fns,
     with_arrays,
 )
@@ -55,13 +56,8 @@ def stack(trees: Sequence[Any]):
 
 def needs_rebuild(nbrs, pos, cfg: SolverConfig):
     """jax-md's criterion: some particle moved more than skin/2 since the list was built."""
-    d = pos - nbrs.reference_position
-    box = jnp.asarray(cfg.box, pos.dtype)
-    # minimum image, as the periodic lists measure it (a no-op for the free-space lists of
-    # non-periodic scenes: no particle moves half a box between two builds)
-    d = d - box * jnp.round(d / box)
     thr = 0.5 * cfg.skin * cfg.dx
-    return jnp.any(jnp.sum(d * d, axis=-1) > thr * thr)
+    return jnp.any(moved2(pos, nbrs.reference_position, cfg) > thr * thr)
 
 
 def default_member_rebuild() -> str:

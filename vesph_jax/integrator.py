@@ -60,6 +60,7 @@ from .neighbours import (
     list_arrays,
     list_positions,
     list_template,
+    moved2,
     neighbour_fns,
     with_arrays,
 )
@@ -408,14 +409,7 @@ def update_positions(s: ParticleState, ref, cfg: SolverConfig, dt):
     if cfg.time_scheme != "midpoint":
         return pos
     pm = list_positions(*midpoint_positions(s, cfg, dt), cfg)
-    box = jnp.asarray(cfg.box, pos.dtype)
-
-    def dist2(p):
-        d = p - ref
-        d = d - box * jnp.round(d / box)  # minimum image (a no-op in free space)
-        return jnp.sum(d * d, axis=-1)
-
-    return jnp.where((dist2(pm) > dist2(pos))[:, None], pm, pos)
+    return jnp.where((moved2(pm, ref, cfg) > moved2(pos, ref, cfg))[:, None], pm, pos)
 
 
 def step(st: ParticleState, nbrs, prm: FluidParams, cfg: SolverConfig, dt):

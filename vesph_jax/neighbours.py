@@ -69,6 +69,16 @@ def list_positions(x, y, cfg: SolverConfig):
     return jnp.stack([px, py], axis=-1)
 
 
+def moved2(pos, ref, cfg: SolverConfig):
+    """Squared distance of each list position `pos` (N, 2) from its reference `ref`, minimum
+    image in the box as the periodic lists measure it (a no-op for the free-space lists of
+    non-periodic scenes: no particle moves half a box between two builds)."""
+    box = jnp.asarray(cfg.box, pos.dtype)
+    d = pos - ref
+    d = d - box * jnp.round(d / box)
+    return jnp.sum(d * d, axis=-1)
+
+
 def force_rebuild(nbrs, pos, cfg: SolverConfig):
     """Rebuild `nbrs` from `pos` in its own buffers (same capacity, check `did_overflow`): a
     reference position half a box away makes jax-md's `update` rebuild whatever moved."""
