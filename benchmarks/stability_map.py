@@ -306,7 +306,9 @@ def plot(records, tag):
         ax.set_xlim(0, 1)
         ax.set_xlabel("fraction of T_end reached")
         ax.set_title(g)
-    fig.suptitle(f"Stability map, drop impact, Δx = {tag} m (green: finished; red: failed)")
+    fig.suptitle(
+        f"Stability map, drop impact, Δx = {tag.split('_')[0]} m (green: finished; red: failed)"
+    )
     fig.tight_layout()
     fig.savefig(RESULTS / f"stability_map_dx{tag}.png", dpi=110)
     plt.close(fig)
@@ -379,8 +381,11 @@ def main(argv=None):
     ap.add_argument("--only", default="", help="run only cells whose name contains this")
     ap.add_argument("--plot-only", action="store_true")
     ap.add_argument("--missing", action="store_true", help="run only cells not in the JSON yet")
+    ap.add_argument(
+        "--tag", default="", help="suffix of the output names (keeps an earlier map's files)"
+    )
     args = ap.parse_args(argv)
-    tag = f"{args.dx:g}"
+    tag = f"{args.dx:g}" + (f"_{args.tag}" if args.tag else "")
     out = RESULTS / f"stability_map_dx{tag}.json"
     if args.plot_only:
         records = json.loads(out.read_text())["cells"]

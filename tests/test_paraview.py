@@ -66,3 +66,49 @@ def test_cli_plot_and_animate(tiny_run_file, tmp_path):
     with Image.open(png) as im:
         assert im.size[0] > 500
     assert main(["animate", str(tmp_path / "missing.h5")]) == 2
+
+
+@pytest.mark.parametrize("field", ["surface", "speed", "txy"])
+def test_plot_colours_by_any_field(tiny_run_file, tmp_path, field):
+    from PIL import Image
+
+    from vesph_jax.plotting import plot_run
+
+    png = tmp_path / f"{field}.png"
+    plot_run(tiny_run_file, png, field=field, times=[0.0, 0.2])
+    with Image.open(png) as im:
+        assert im.size[0] > 500
+
+
+def test_shapes_panel_rows_and_columns(tiny_run_file, tmp_path):
+    """`vesph shapes`: one row per run file, one column per time, and a time outside the run is
+    refused (exit 2) instead of silently drawing the last saved state."""
+    from PIL import Image
+
+    from vesph_jax.cli import main
+
+    one, two = tmp_path / "one.png", tmp_path / "two.png"
+    f = str(tiny_run_file)
+    assert main(["shapes", f, "--times", "0,0.2", "--out", str(one), "--field", "p"]) == 0
+    assert main(["shapes", f, f, "--times", "0,0.2", "--out", str(two)]) == 0
+    with Image.open(one) as a, Image.open(two) as b:
+        assert b.size[0] == a.size[0]
+        assert b.size[1] > 1.5 * a.size[1]  # the second row
+    with h5py.File(tiny_run_file) as h:
+        t_end = float(h["particles/T"][-1])
+    bad = ["shapes", f, "--times", f"{t_end + 5:g}", "--out", str(tmp_path / "x.png")]
+    assert main(bad) == 2
+    assert main(["plot", f, "--times", "nan", "--out", str(tmp_path / "y.png")]) == 2
+
+
+def test_literature_h_max_is_the_spec_table():
+    """The paper's h_max values as physics-spec §7 lists them (Xu & Zhou 2024)."""
+    from vesph_jax.plotting import literature_h_max
+
+    assert literature_h_max(2.0, 1.0, 0.1) is None  # no bounce
+    assert literature_h_max(1.0, 1.0, 0.1) == 0.077
+    assert literature_h_max(0.5, 1.0, 0.1) == 0.120
+    assert literature_h_max(0.2, 1.0, 0.1) == 0.162
+    assert literature_h_max(0.2, 1.0, 0.02) == 0.595
+    assert literature_h_max(0.2, 1.0, 0.4) is None
+    assert literature_h_max(5.0, 1.0, 0.1) is False  # not a bounce case of the paper

@@ -4,7 +4,7 @@
               [--precision float32|float64] [--shifting|--no-shifting] [--out PATH] [--png PATH]
               [--set KEY=VALUE ...] [--config FILE.toml|RUN.h5] [--resume RUN.h5] [--quiet]
     vesph sweep (the same flags; --re, --wi, --beta take comma-separated lists)
-    vesph plot RUN.h5 | vesph animate RUN.h5
+    vesph plot RUN.h5 | vesph shapes RUN.h5 [RUN2.h5 ...] | vesph animate RUN.h5
 
 Arguments are checked before jax is imported: a bad value prints one line
 ``vesph: error: ...`` to stderr and exits with status 2. A failed simulation exits with status 1.
@@ -120,12 +120,7 @@ def _add_run_flags(
     p.add_argument("--out", default=out_default, help="output HDF5 file (default: %(default)s)")
     p.add_argument("--png", default=None, help="output PNG (default: --out with suffix .png)")
     p.add_argument("--no-png", action="store_true", help="do not write the PNG")
-    p.add_argument(
-        "--stress",
-        choices=("txx", "txy", "tyy", "p"),
-        default="txx",
-        help="field colouring the PNG's particle snapshots (default: %(default)s)",
-    )
+    _add_field_flag(p, "field colouring the PNG's particle snapshots")
     p.add_argument(
         "--set",
         action="append",
@@ -165,7 +160,7 @@ def _float_list(text: str) -> list[float]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The `vesph` argument parser with its subcommands run, sweep, fit, plot, animate."""
+    """The `vesph` argument parser with its subcommands run, sweep, fit, plot, shapes, animate."""
     d = _options_defaults()
     parser = _Parser(
         prog="vesph",
@@ -265,9 +260,23 @@ def build_parser() -> argparse.ArgumentParser:
     pl = subs.add_parser("plot", help="PNG of a run file: d(T), h(T) and coloured snapshots")
     pl.add_argument("run", help="HDF5 file of `vesph run`")
     pl.add_argument("--out", default=None, help="PNG path (default: RUN with suffix .png)")
-    pl.add_argument("--stress", choices=("txx", "txy", "tyy", "p"), default="txx")
+    _add_field_flag(pl, "colour of the snapshots")
     pl.add_argument(
         "--times", default=None, help="comma-separated snapshot times T (default: 4 spread out)"
+    )
+    sh = subs.add_parser(
+        "shapes",
+        help="panel figure of drop shapes (rows: run files, columns: times), like the paper's "
+        "figs. 1 and 3",
+    )
+    sh.add_argument("runs", nargs="+", help="HDF5 files of `vesph run` (one row each)")
+    sh.add_argument("--out", default=None, help="PNG path (default: FIRST_RUN-shapes.png)")
+    _add_field_flag(sh, "colour of the particles")
+    sh.add_argument(
+        "--times",
+        default=None,
+        help="comma-separated times T (default: the paper's 1.5,2.55,3.85,5 when every run "
+        "reaches T = 5)",
     )
     an = subs.add_parser("animate", help="animation of a run file (MP4 with ffmpeg, else GIF)")
     an.add_argument("run", help="HDF5 file of `vesph run`")
@@ -275,12 +284,32 @@ def build_parser() -> argparse.ArgumentParser:
     an.add_argument(
         "--field",
         default="txx",
-        choices=("txx", "txy", "tyy", "p", "speed", "surface", "rho", "vx", "vy"),
+        choices=_colour_fields(),
         help="colour of the particles (default: %(default)s)",
     )
     an.add_argument("--fps", type=int, default=12)
     parser.run_parser = r
     return parser
+
+
+def _colour_fields() -> tuple[str, ...]:
+    # the same list as `plotting.COLOUR_FIELDS`, without importing matplotlib's module chain
+    # before argument parsing (plotting imports numpy only, at module level)
+    from .plotting import COLOUR_FIELDS
+
+    return COLOUR_FIELDS
+
+
+def _add_field_flag(p, what: str) -> None:
+    # `--stress` is the flag's name before session 10 (it took τ components and p only)
+    p.add_argument(
+        "--field",
+        "--stress",
+        dest="field",
+        choices=_colour_fields(),
+        default="txx",
+        help=f"{what} (default: %(default)s)",
+    )
 
 
 def _set_help() -> str:
@@ -606,7 +635,7 @@ def _finish_run(res, args, argv, out, png) -> int:
         from .plotting import plot_run
 
         try:
-            plot_run(out, png, stress=args.stress)
+            plot_run(out, png, field=args.field)
         except Exception as e:  # the HDF5 file is written: report and fail softly
             print(f"vesph: error: could not write the plot {png!r}: {e}", file=sys.stderr)
             print(format_summary(res, out, None))
@@ -782,32 +811,47 @@ def cmd_fit(args, argv: list[str]) -> int:
     return EXIT_OK if res.converged else EXIT_FAILED
 
 
-def cmd_picture(args) -> int:
-    """`vesph plot RUN.h5` and `vesph animate RUN.h5`."""
-    if not os.path.isfile(args.run):
-        raise UsageError(f"{args.run!r} is not a file")
-    stem = os.path.splitext(args.run)[0]
+def _check_run_file(path: str) -> None:
+    if not os.path.isfile(path):
+        raise UsageError(f"{path!r} is not a file")
     try:
         import h5py
 
-        with h5py.File(args.run, "r") as f:
+        with h5py.File(path, "r") as f:
             if "particles" not in f:
-                raise UsageError(f"{args.run!r} is not a vesph run file (no /particles)")
+                raise UsageError(f"{path!r} is not a vesph run file (no /particles)")
     except OSError as e:
-        raise UsageError(f"{args.run!r} is not an HDF5 file: {e}") from None
-    if args.command == "plot":
-        from .plotting import plot_run
+        raise UsageError(f"{path!r} is not an HDF5 file: {e}") from None
 
-        out = _check_output(args.out or stem + ".png", "--out")
-        times = None
-        if args.times:
-            try:
-                times = [float(t) for t in args.times.split(",")]
-            except ValueError:
-                raise UsageError(
-                    f"--times expects comma-separated numbers, got {args.times!r}"
-                ) from None
-        plot_run(args.run, out, stress=args.stress, times=times)
+
+def _parse_times(text: str | None):
+    if not text:
+        return None
+    try:
+        return [float(t) for t in text.split(",")]
+    except ValueError:
+        raise UsageError(f"--times expects comma-separated numbers, got {text!r}") from None
+
+
+def cmd_picture(args) -> int:
+    """`vesph plot RUN.h5`, `vesph shapes RUN.h5 [RUN2.h5 ...]` and `vesph animate RUN.h5`."""
+    runs = args.runs if args.command == "shapes" else [args.run]
+    for path in runs:
+        _check_run_file(path)
+    stem = os.path.splitext(runs[0])[0]
+    if args.command in ("plot", "shapes"):
+        from .plotting import plot_run, plot_shapes
+
+        default = stem + (".png" if args.command == "plot" else "-shapes.png")
+        out = _check_output(args.out or default, "--out")
+        times = _parse_times(args.times)
+        try:
+            if args.command == "plot":
+                plot_run(args.run, out, field=args.field, times=times)
+            else:
+                plot_shapes(runs, out, times=times, field=args.field)
+        except ValueError as e:
+            raise UsageError(f"--times: {e}") from None
     else:
         import shutil
 
@@ -838,7 +882,7 @@ def main(argv: list[str] | None = None) -> int:
             if args.config is not None:
                 args = _apply_config(parser, argv, args.config)
             return cmd_run(args, argv)
-        if args.command in ("plot", "animate"):
+        if args.command in ("plot", "shapes", "animate"):
             return cmd_picture(args)
         if args.command == "sweep":
             if args.config is not None:

@@ -27,12 +27,48 @@ LITERATURE = {
 #: (Re, Wi, beta) of the validation case.
 VALIDATION_CASE = (5.0, 1.0, 0.1)
 
-STRESS_LABELS = {
+#: The paper's maximum bounce heights h_max / d₀ (Xu & Zhou 2024, as listed in physics-spec §7),
+#: keyed by (Re, Wi, β); `None` where the paper reports no bounce. The Re series is at Wi = 1,
+#: β = 0.1; the β series at Re = 0.2, Wi = 1 (its β = 0.1 value, 0.161, is the paper's other
+#: figure of the same case, which the Re series gives as 0.162).
+LITERATURE_H_MAX = {
+    (2.0, 1.0, 0.1): None,
+    (1.0, 1.0, 0.1): 0.077,
+    (0.5, 1.0, 0.1): 0.120,
+    (0.2, 1.0, 0.1): 0.162,
+    (0.2, 1.0, 0.4): None,
+    (0.2, 1.0, 0.2): 0.027,
+    (0.2, 1.0, 0.05): 0.356,
+    (0.2, 1.0, 0.02): 0.595,
+    (0.2, 1.0, 0.01): 0.734,
+    (0.2, 1.0, 0.0): 0.872,
+}
+
+#: The paper's snapshot times of the validation case (physics-spec §7): spreading just after
+#: impact, the recoil between T = 2.55 and 3.85, slow re-spreading by T = 5.
+PAPER_SNAPSHOT_TIMES = (1.5, 2.55, 3.85, 5.0)
+
+#: The time of the paper's snapshots of the bouncing drops (Wi = 1, β = 0.1, Re ≤ 2).
+PAPER_BOUNCE_TIME = 3.25
+
+#: Colour-bar labels of the fields a snapshot or an animation can be coloured by.
+FIELD_LABELS = {
     "txx": r"$\tau_{xx}$ [Pa]",
     "txy": r"$\tau_{xy}$ [Pa]",
     "tyy": r"$\tau_{yy}$ [Pa]",
     "p": r"$p$ [Pa]",
+    "speed": r"$|v|$ [m/s]",
+    "surface": "free-surface flag",
+    "rho": r"$\rho$ [kg/m$^3$]",
+    "vx": r"$v_x$ [m/s]",
+    "vy": r"$v_y$ [m/s]",
 }
+
+#: Fields a snapshot or an animation can be coloured by.
+COLOUR_FIELDS = tuple(FIELD_LABELS)
+
+#: The older name of `FIELD_LABELS`.
+STRESS_LABELS = FIELD_LABELS
 
 _LINESTYLES = ["--", ":", "-."]
 
@@ -45,44 +81,145 @@ def is_validation_case(re: float, wi: float, beta: float) -> bool:
     )
 
 
+def literature_h_max(re: float, wi: float, beta: float):
+    """The paper's h_max / d₀ for (Re, Wi, β) from `LITERATURE_H_MAX`: a float, `None` where
+    the paper reports no bounce, or `False` when the paper does not give this case."""
+    for key, val in LITERATURE_H_MAX.items():
+        if all(
+            math.isclose(float(a), b, rel_tol=1e-9, abs_tol=1e-12)
+            for a, b in zip((re, wi, beta), key, strict=True)
+        ):
+            return val
+    return False
+
+
 def _snapshot_indices(T: np.ndarray, times, n: int = 4) -> list[int]:
+    """Indices of the saved times nearest to `times` (default: `n` spread over the run), in
+    order and without duplicates. A time more than one save interval outside the saved range
+    is an error (the nearest snapshot would be a different stage of the impact)."""
     if times is None:
         times = np.linspace(T[0], T[-1], min(n, T.size))
-    idx = [int(np.argmin(np.abs(T - float(t)))) for t in times]
+    step = float(np.median(np.diff(T))) if T.size > 1 else 0.0
     out: list[int] = []
-    for i in idx:  # keep order, drop duplicates
+    for t in times:
+        t = float(t)
+        if not math.isfinite(t) or t < T[0] - step or t > T[-1] + step:
+            raise ValueError(
+                f"snapshot time T = {t:g} is outside the saved times [{T[0]:g}, {T[-1]:g}]"
+            )
+        i = int(np.argmin(np.abs(T - t)))
         if i not in out:
             out.append(i)
     return out
 
 
-def plot_run(h5_path, png_path, stress: str = "txx", times=None, dpi: int = 130) -> str:
-    """Write a PNG with d(T), h(T) and particle snapshots coloured by `stress`.
+def _field_values(par: dict, field: str) -> np.ndarray:
+    if field not in FIELD_LABELS:
+        raise ValueError(f"field must be one of {COLOUR_FIELDS}, got {field!r}")
+    if field == "speed":
+        return np.hypot(par["vx"], par["vy"])
+    return np.asarray(par[field])
+
+
+def _norm_cmap(field: str, sel: np.ndarray):
+    """One colour scale for every panel: the flag in two colours; a signed field on a
+    diverging map symmetric about 0; otherwise the 1st–99th percentile on viridis."""
+    from matplotlib import colors
+
+    if field == "surface":
+        return colors.BoundaryNorm([-0.5, 0.5, 1.5], 2), colors.ListedColormap(["0.7", "C3"])
+    sel = sel[np.isfinite(sel)]
+    if sel.size == 0:
+        return colors.Normalize(0.0, 1.0), "viridis"
+    lim = float(np.percentile(np.abs(sel), 99.0))
+    lim = lim if lim > 0 else 1.0
+    lo = float(np.percentile(sel, 1.0))
+    if lo < -0.05 * lim:
+        return colors.Normalize(-lim, lim), "RdBu_r"
+    hi = float(np.percentile(sel, 99.0))
+    lo = min(lo, 0.0) if field not in ("rho",) else lo
+    return colors.Normalize(lo, hi if hi > lo else lo + 1.0), "viridis"
+
+
+def _snapshot_row(axs, T, x, y, val, snaps, norm, cmap, half, ybot, ytop):
+    """Draw one row of drop shapes (particles coloured by `val`) at the saved indices `snaps`."""
+    sc = None
+    for ax, k in zip(axs, snaps, strict=False):
+        ax.set_xlim(-half, half)
+        ax.set_ylim(ybot, ytop)
+        ax.set_aspect("equal", adjustable="box")
+        ax.axhspan(ybot, 0.0, color="0.75", zorder=0)
+        ax.set_title(f"T = {T[k]:.2f}", fontsize=10)
+        sc = ax.scatter(
+            x[k], y[k], c=val[k], s=1.0, norm=norm, cmap=cmap, linewidths=0, rasterized=True
+        )
+    return sc
+
+
+def _particle_sized(fig, axs, half: float, dx_over_d0) -> None:
+    """Marker size ≈ one particle's area; needs the final axes size."""
+    fig.canvas.draw()
+    for ax, dxd in zip(axs, dx_over_d0, strict=True):
+        bbox = ax.get_window_extent()
+        pts_per_unit = bbox.width / (2 * half) * 72.0 / fig.dpi
+        for coll in ax.collections:
+            if hasattr(coll, "set_sizes") and coll.get_array() is not None:
+                coll.set_sizes([max((dxd * pts_per_unit) ** 2, 0.05)])
+
+
+def _colourbar(fig_or_sub, sc, axs, field: str) -> None:
+    if sc is None:
+        return
+    cb = fig_or_sub.colorbar(
+        sc, ax=list(axs), shrink=0.8, pad=0.01, extend="neither" if field == "surface" else "both"
+    )
+    if field == "surface":
+        cb.set_ticks([0, 1], labels=["interior", "surface"])
+    cb.set_label(FIELD_LABELS[field])
+
+
+def plot_run(
+    h5_path,
+    png_path,
+    field: str = "txx",
+    times=None,
+    dpi: int = 130,
+    *,
+    stress: str | None = None,
+) -> str:
+    """Write a PNG with d(T), h(T) and particle snapshots coloured by `field`.
+
+    d(T) carries the published d_max and d_min of the validation case (`LITERATURE`), h(T) the
+    paper's h_max where physics-spec §7 lists this (Re, Wi, β) (`LITERATURE_H_MAX`).
 
     Args:
         h5_path: file written by `vesph_jax.io.write_run`.
         png_path: output PNG.
-        stress: "txx", "txy", "tyy" or "p" (colour of the snapshots, one common scale).
+        field: one of `COLOUR_FIELDS` (τ components and p in Pa, speed |v| and v components in
+            m/s, ρ in kg/m³, the free-surface flag); one colour scale for all snapshots.
         times: snapshot times in units of d₀/V (nearest saved times are shown); default 4 times
-            evenly spaced over the run.
+            evenly spaced over the run. A time outside the saved range is a `ValueError`.
+        stress: the older name of `field`.
     Returns the PNG path.
     """
-    if stress not in STRESS_LABELS:
-        raise ValueError(f"stress must be one of {sorted(STRESS_LABELS)}, got {stress!r}")
+    if stress is not None:
+        field = stress
+    if field not in FIELD_LABELS:
+        raise ValueError(f"field must be one of {COLOUR_FIELDS}, got {field!r}")
     import matplotlib
 
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
-    from matplotlib import colors
 
     from .io import read_run
 
     run = read_run(h5_path)
     at, summ, ser, par = run["attrs"], run["summary"], run["series"], run["particles"]
     T = np.asarray(ser["T"])
+    Tp = np.asarray(par["T"]) if "T" in par else T
     d0, dx = float(at["d0"]), float(at["dx"])
     re, wi, beta = float(at["re"]), float(at["wi"]), float(at["beta"])
-    snaps = _snapshot_indices(T, times)
+    snaps = _snapshot_indices(Tp, times)
 
     x, y = par["x"] / d0, par["y"] / d0
     xs = np.concatenate([x[k][np.isfinite(x[k])] for k in snaps])
@@ -138,6 +275,13 @@ def plot_run(h5_path, png_path, stress: str = "txx", times=None, dpi: int = 130)
     ax_h.axhline(
         thr, color="0.4", ls=":", lw=1.0, label=rf"bounce threshold $\Delta x/2d_0$ = {thr:.3g}"
     )
+    lit_h = literature_h_max(re, wi, beta)
+    if lit_h is None:
+        ax_h.plot([], [], " ", label="paper (Xu & Zhou 2024): no bounce")
+    elif lit_h is not False:
+        ax_h.axhline(
+            lit_h, color="C3", ls="--", lw=1.0, label=f"paper (Xu & Zhou 2024) h_max {lit_h:.3f}"
+        )
     tc = summ.get("T_contact", np.nan)
     if np.isfinite(tc):
         ax_h.axvline(tc, color="0.6", ls="--", lw=0.8, label=f"first contact T = {tc:.2f}")
@@ -151,40 +295,16 @@ def plot_run(h5_path, png_path, stress: str = "txx", times=None, dpi: int = 130)
     ax_h.legend(fontsize=7, loc="best")
 
     # snapshots -------------------------------------------------------------------------------
-    val = par[stress]
-    sel = np.concatenate([val[k][np.isfinite(val[k])] for k in snaps]) if snaps else np.zeros(1)
-    lim = float(np.percentile(np.abs(sel), 99.0)) if sel.size else 1.0
-    lim = lim if lim > 0 else 1.0
-    lo = float(np.percentile(sel, 1.0)) if sel.size else 0.0
-    if lo < -0.05 * lim:
-        norm, cmap = colors.Normalize(-lim, lim), "RdBu_r"
-    else:
-        norm, cmap = colors.Normalize(min(lo, 0.0), lim), "viridis"
-
+    val = _field_values(par, field)
+    sel = np.concatenate([val[k][np.isfinite(val[k])] for k in snaps])
+    norm, cmap = _norm_cmap(field, sel)
     axs = np.atleast_1d(sub[1].subplots(1, max(len(snaps), 1), sharey=True))
-    sc = None
-    for ax, k in zip(axs, snaps, strict=False):
-        ax.set_xlim(-half, half)
-        ax.set_ylim(ybot, ytop)
-        ax.set_aspect("equal", adjustable="box")
-        ax.axhspan(ybot, 0.0, color="0.75", zorder=0)
-        ax.set_title(f"T = {T[k]:.2f}", fontsize=10)
-        ax.set_xlabel(r"$x/d_0$")
-        sc = ax.scatter(
-            x[k], y[k], c=val[k], s=1.0, norm=norm, cmap=cmap, linewidths=0, rasterized=True
-        )
-    axs[0].set_ylabel(r"$y/d_0$")
-    if sc is not None:
-        cb = sub[1].colorbar(sc, ax=list(axs), shrink=0.8, pad=0.01, extend="both")
-        cb.set_label(STRESS_LABELS[stress])
-    # marker size ≈ one particle area: needs the final axes size
-    fig.canvas.draw()
+    sc = _snapshot_row(axs, Tp, x, y, val, snaps, norm, cmap, half, ybot, ytop)
     for ax in axs:
-        bbox = ax.get_window_extent()
-        pts_per_unit = bbox.width / (2 * half) * 72.0 / fig.dpi
-        for coll in ax.collections:
-            if hasattr(coll, "set_sizes") and coll.get_array() is not None:
-                coll.set_sizes([max((dx / d0 * pts_per_unit) ** 2, 0.05)])
+        ax.set_xlabel(r"$x/d_0$")
+    axs[0].set_ylabel(r"$y/d_0$")
+    _colourbar(sub[1], sc, axs, field)
+    _particle_sized(fig, axs, half, [dx / d0] * len(axs))
 
     prec = at.get("precision", "")
     shifting = "shifting" if at.get("shifting", True) else "no shifting"
@@ -194,6 +314,102 @@ def plot_run(h5_path, png_path, stress: str = "txx", times=None, dpi: int = 130)
         rf"$\Delta t$ = {float(at['dt']):.3g} s",
         fontsize=11,
     )
+    fig.savefig(png_path, dpi=dpi)
+    plt.close(fig)
+    return str(png_path)
+
+
+def plot_shapes(h5_paths, png_path, times=None, field: str = "txx", dpi: int = 130) -> str:
+    """A panel figure of drop shapes like the paper's figs. 1 and 3: one row per run file, one
+    column per time, particles coloured by `field` on one common scale, equal axes.
+
+    Args:
+        h5_paths: one or more files written by `vesph_jax.io.write_run` (e.g. the validation
+            case, or the Re series Re = 2, 1, 0.5, 0.2 for the bouncing drops).
+        png_path: output PNG.
+        times: snapshot times T = tV/d₀ (the nearest saved time is drawn and its T printed over
+            the panel). Default: `PAPER_SNAPSHOT_TIMES` (1.5, 2.55, 3.85, 5) when every run
+            reaches T = 5, else 4 times spread over the shortest run. A time outside a run's
+            saved range is a `ValueError`.
+        field: one of `COLOUR_FIELDS`.
+    Returns the PNG path.
+    """
+    if isinstance(h5_paths, (str, bytes)) or not hasattr(h5_paths, "__iter__"):
+        h5_paths = [h5_paths]
+    h5_paths = list(h5_paths)
+    if not h5_paths:
+        raise ValueError("h5_paths: give at least one run file")
+    if field not in FIELD_LABELS:
+        raise ValueError(f"field must be one of {COLOUR_FIELDS}, got {field!r}")
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    from .io import read_run
+
+    rows = []
+    for path in h5_paths:
+        run = read_run(path)
+        at, par = run["attrs"], run["particles"]
+        d0 = float(at["d0"])
+        Tp = np.asarray(par["T"]) if "T" in par else np.asarray(run["series"]["T"])
+        rows.append(
+            {
+                "T": Tp,
+                "x": par["x"] / d0,
+                "y": par["y"] / d0,
+                "val": _field_values(par, field),
+                "dxd": float(at["dx"]) / d0,
+                "label": (
+                    rf"Re = {float(at['re']):g}, Wi = {float(at['wi']):g}, "
+                    rf"$\beta$ = {float(at['beta']):g}"
+                ),
+            }
+        )
+    if times is None:
+        t_last = min(float(r["T"][-1]) for r in rows)
+        times = (
+            PAPER_SNAPSHOT_TIMES
+            if t_last >= PAPER_SNAPSHOT_TIMES[-1]
+            else np.linspace(min(float(r["T"][0]) for r in rows), t_last, 4)
+        )
+    times = [float(t) for t in times]
+    for r in rows:
+        r["snaps"] = [int(np.argmin(np.abs(r["T"] - t))) for t in times]
+        _snapshot_indices(r["T"], times)  # range check
+    xs = np.concatenate([r["x"][k][np.isfinite(r["x"][k])] for r in rows for k in r["snaps"]])
+    ys = np.concatenate([r["y"][k][np.isfinite(r["y"][k])] for r in rows for k in r["snaps"]])
+    vs = np.concatenate([r["val"][k][np.isfinite(r["val"][k])] for r in rows for k in r["snaps"]])
+    half = max(float(np.max(np.abs(xs))), 0.5) + 0.15
+    ytop, ybot = float(np.max(ys)) + 0.15, -0.15
+    norm, cmap = _norm_cmap(field, vs)
+
+    ncol, nrow = len(times), len(rows)
+    width = min(3.2 * ncol + 1.5, 16.0)
+    panel_h = (width - 1.5) / ncol * (ytop - ybot) / (2 * half) + 0.55
+    fig, axs = plt.subplots(
+        nrow,
+        ncol,
+        figsize=(width, min(panel_h * nrow + 0.6, 22.0)),
+        sharex=True,
+        sharey=True,
+        squeeze=False,
+        layout="constrained",
+    )
+    sc = None
+    for i, r in enumerate(rows):
+        sc = (
+            _snapshot_row(
+                axs[i], r["T"], r["x"], r["y"], r["val"], r["snaps"], norm, cmap, half, ybot, ytop
+            )
+            or sc
+        )
+        axs[i, 0].set_ylabel(r["label"] + "\n" + r"$y/d_0$", fontsize=9)
+    for ax in axs[-1]:
+        ax.set_xlabel(r"$x/d_0$")
+    _colourbar(fig, sc, axs.ravel(), field)
+    _particle_sized(fig, axs.ravel(), half, [r["dxd"] for r in rows for _ in range(ncol)])
     fig.savefig(png_path, dpi=dpi)
     plt.close(fig)
     return str(png_path)
@@ -248,10 +464,6 @@ def plot_sweep(h5_path, png_path) -> str:
     return str(png_path)
 
 
-#: Fields an animation or snapshot can be coloured by.
-COLOUR_FIELDS = ("txx", "txy", "tyy", "p", "speed", "surface", "rho", "vx", "vy")
-
-
 def _colour_values(f, name: str):
     if name == "speed":
         return np.hypot(f["particles/vx"][()], f["particles/vy"][()])
@@ -296,7 +508,7 @@ def animate_run(h5_path, out_path, field: str = "txx", fps: int = 12, dpi: int =
     ax.axhline(0.0, color="0.3", lw=2)
     ax.set(xlim=(-half, half), ylim=(-0.1, np.nanmax(y) * 1.05), xlabel="x/d0", ylabel="y/d0")
     ax.set_aspect("equal")
-    fig.colorbar(sc, ax=ax, shrink=0.7, label=STRESS_LABELS.get(field, field))
+    fig.colorbar(sc, ax=ax, shrink=0.7, label=FIELD_LABELS[field])
     title = ax.set_title(f"T = {T[0]:.2f}")
 
     def frame(k):
