@@ -54,6 +54,13 @@ def main(argv=None):
     ap.add_argument("--dt", default="auto", help="auto, paper (1e-6 s) or seconds")
     ap.add_argument("--set", action="append", default=[])
     ap.add_argument("--tag", default="")
+    ap.add_argument(
+        "--re",
+        type=float,
+        nargs="+",
+        default=[2.0, 1.0, 0.5, 0.2],
+        help="Reynolds numbers of --case re_sweep (default: the paper's 2 1 0.5 0.2)",
+    )
     args = ap.parse_args(argv)
     from vesph_jax.drop_run import RunOptions, run_drop
     from vesph_jax.integrator import SimulationError
@@ -62,9 +69,7 @@ def main(argv=None):
     if args.case == "validation":
         cases = [dict(re=5.0, wi=1.0, beta=0.1, t_end=args.t_end or 6.0)]
     else:
-        cases = [
-            dict(re=re, wi=1.0, beta=0.1, t_end=args.t_end or 8.0) for re in (2.0, 1.0, 0.5, 0.2)
-        ]
+        cases = [dict(re=re, wi=1.0, beta=0.1, t_end=args.t_end or 8.0) for re in args.re]
     out = {
         "command": " ".join([sys.executable, *sys.argv]),
         "machine": platform.platform(),

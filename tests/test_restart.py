@@ -17,7 +17,9 @@ from conftest import TINY_RUN_ARGS
 from vesph_jax.drop_run import RunOptions, run_drop
 
 # one save interval (0.1 d0/V, ~77 steps) per chunk
-OPTS = dict(dx=1e-3, t_end=0.4, save_every=0.1, chunk_steps=80, scene={"c": 20.0})
+# the drop starts 0.06 d0 above the wall: it hits it in the first chunk, so the interruption
+# (after two chunks) falls in the impact, where round-off differences grow fast
+OPTS = dict(dx=1e-3, t_end=0.4, save_every=0.1, chunk_steps=80, scene={"c": 20.0, "height": 0.56})
 
 
 class _Stop(KeyboardInterrupt):
@@ -52,8 +54,15 @@ def test_resume_equals_uninterrupted(tmp_path):
         assert resumed.monitor[k].shape == full.monitor[k].shape
 
 
-def test_killed_run_is_readable_and_resumable(tmp_path):
+def test_killed_run_is_readable_and_resumable(tmp_path, tiny_run_file):
+    """SIGKILL after two reported chunks: the run in progress (k.partial.h5) holds both, an
+    earlier finished k.h5 is untouched, and `--resume k.h5` completes the run into k.h5."""
+    import shutil
+
     out = tmp_path / "k.h5"
+    partial = tmp_path / "k.partial.h5"
+    shutil.copyfile(tiny_run_file, out)  # an earlier finished run under the same name
+    before = out.read_bytes()
     args = [
         *TINY_RUN_ARGS,
         "--t-end",
@@ -83,18 +92,21 @@ def test_killed_run_is_readable_and_resumable(tmp_path):
     proc.send_signal(signal.SIGKILL)
     proc.wait(timeout=60)
     assert seen >= 3, "the run did not report two chunks"
-    with h5py.File(out) as f:
+    assert out.read_bytes() == before
+    with h5py.File(partial) as f:
         assert f.attrs["status"] == "running"
         done = int(f["restart"].attrs["saves_done"])
-        assert done >= 1
+        assert done >= 2  # both reported chunks are in the file
         assert f["particles/x"].shape[0] >= done + 1
         assert np.all(np.isfinite(f["series/spread"][: done + 1]))
     from vesph_jax.cli import main
 
+    assert main(["run", "--resume", str(out), "--t-end", "4"]) == 2  # stored configuration
     assert main(["run", "--resume", str(out), "--no-png", "--quiet"]) == 0
     with h5py.File(out) as f:
         assert f["series/T"].shape[0] == 31
         assert "summary" in f and "status" not in f.attrs
+    assert not partial.exists()
 
 
 def _interrupted(path, opts):

@@ -135,8 +135,10 @@ def _add_run_flags(
             "--resume",
             default=None,
             metavar="RUN.h5",
-            help="go on from an interrupted run's file (its stored configuration; the other "
-            "run flags are ignored); writes to that file unless --out is given",
+            help="go on from an interrupted run: RUN.h5 (its run in progress, RUN.partial.h5) "
+            "or the partial file itself, with its stored configuration; writes the finished "
+            "run to RUN.h5 unless --out is given (only --out, --png, --no-png, --field and "
+            "--quiet go with it)",
         )
     p.add_argument(
         "--config",
@@ -583,23 +585,45 @@ def cmd_run(args, argv: list[str]) -> int:
             f"vesph: compiling and running (Re = {opts.re:g}, Wi = {opts.wi:g}, "
             f"beta = {opts.beta:g}, dx = {opts.dx:g} m, T_end = {opts.t_end:g}) ..."
         )
+    # the run in progress goes to OUT.partial.h5 (flushed per chunk, resumable); the finished
+    # run is written to OUT atomically and the partial file removed, so an earlier OUT stays
+    # intact until then
+    partial = partial_path(out)
     try:
-        # the output file holds the run in progress (flushed per chunk, resumable) until the
-        # finished run replaces it
-        res = run_drop(opts, progress=progress, checkpoint=out)
+        res = run_drop(opts, progress=progress, checkpoint=partial)
     except SimulationError as e:
-        print(f"vesph: error: {e}", file=sys.stderr)
+        print(f"vesph: error: {e} (the run so far: {partial})", file=sys.stderr)
         return EXIT_FAILED
-    return _finish_run(res, args, argv, out, png)
+    return _finish_run(res, args, argv, out, png, partial=partial)
+
+
+def partial_path(out: str) -> str:
+    """Where `vesph run --out OUT` keeps the run in progress: OUT with `.partial` before its
+    suffix (`vesph_run.h5` → `vesph_run.partial.h5`)."""
+    stem, ext = os.path.splitext(out)
+    return stem + ".partial" + (ext or ".h5")
 
 
 def cmd_resume(args, argv: list[str]) -> int:
     """`vesph run --resume FILE`: go on from an interrupted run's file (its stored options)."""
     path = args.resume
+    allowed = {"--resume", "--out", "--png", "--no-png", "--field", "--stress", "--quiet"}
+    for a in argv[1:]:
+        flag = a.split("=", 1)[0]
+        if flag.startswith("--") and flag not in allowed:
+            raise UsageError(
+                f"{flag} cannot go with --resume: the run goes on with its stored configuration"
+            )
+    if not os.path.splitext(path)[0].endswith(".partial") and os.path.isfile(partial_path(path)):
+        # `--resume RUN.h5`: the run in progress of `--out RUN.h5` (RUN.h5 itself, if it exists,
+        # is an earlier, finished run)
+        path = partial_path(path)
     if not os.path.isfile(path):
         raise UsageError(f"--resume {path!r}: no such file")
     explicit_out = any(a == "--out" or a.startswith("--out=") for a in argv)
-    out = _check_output(args.out if explicit_out else path, "--out")
+    stem, ext = os.path.splitext(path)
+    default_out = stem[: -len(".partial")] + ext if stem.endswith(".partial") else path
+    out = _check_output(args.out if explicit_out else default_out, "--out")
     png = None
     if not args.no_png:
         png = _check_output(args.png or os.path.splitext(out)[0] + ".png", "--png")
@@ -618,12 +642,12 @@ def cmd_resume(args, argv: list[str]) -> int:
     try:
         res = run_drop(stored, progress=progress, resume=path)
     except SimulationError as e:
-        print(f"vesph: error: {e}", file=sys.stderr)
+        print(f"vesph: error: {e} (the run so far: {path})", file=sys.stderr)
         return EXIT_FAILED
-    return _finish_run(res, args, argv, out, png)
+    return _finish_run(res, args, argv, out, png, partial=path)
 
 
-def _finish_run(res, args, argv, out, png) -> int:
+def _finish_run(res, args, argv, out, png, partial: str | None = None) -> int:
     from .io import write_run
 
     try:
@@ -631,6 +655,11 @@ def _finish_run(res, args, argv, out, png) -> int:
     except OSError as e:
         print(f"vesph: error: could not write {out!r}: {e}", file=sys.stderr)
         return EXIT_FAILED
+    if partial is not None and os.path.abspath(partial) != os.path.abspath(out):
+        try:
+            os.remove(partial)
+        except FileNotFoundError:
+            pass
     if png:
         from .plotting import plot_run
 

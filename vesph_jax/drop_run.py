@@ -318,6 +318,8 @@ def run_drop(
         st_start = ParticleState(**arrays)
         mon = Monitor(**{k: jnp.asarray(v) for k, v in rst["monitor"].items()})
         resume_arg = (st_start, mon, rst["saves_done"])
+        if rst.get("list_capacity") is not None:
+            resume_arg += (rst["list_capacity"],)
     writer = None
     on_chunk = on_start = None
     # with mirror symmetry the run holds one half; files, diagnostics and plots see the whole
@@ -340,8 +342,8 @@ def run_drop(
             append=rst is not None,
         )
 
-        def on_chunk(st, mon, snaps, mons, done):
-            writer.chunk(st, mon, whole(snaps), mons, done)
+        def on_chunk(st, mon, snaps, mons, done, capacity):
+            writer.chunk(st, mon, whole(snaps), mons, done, capacity)
 
         def on_start(st):
             writer.set_first(whole({k: np.asarray(getattr(st, k)[:nf]) for k in SAVED_FIELDS}))

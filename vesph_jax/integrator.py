@@ -645,6 +645,32 @@ class Simulator:
                 return nbrs, extra
             extra += max(1, math.ceil((capacity - nbrs.max_occupancy) / per_extra))
 
+    def allocate_like(self, st: ParticleState, capacity: dict):
+        """A list from `st` with the static capacities of an earlier one: `capacity` is its
+        `list_capacity` dict (`max_occupancy`, `cell_list_capacity`). A run resumed from a chunk
+        end then compiles and runs the program of the uninterrupted run, whose list at that
+        chunk start was rebuilt in the same buffers (`simulate`)."""
+        nbrs = self.allocate(st)
+        k = int(capacity["max_occupancy"])
+        # buffers of the stored shape (dense: rows × K; sparse: 2 × K), rebuilt below
+        shape = (nbrs.idx.shape[0], k)
+        nbrs = dataclasses.replace(
+            nbrs,
+            idx=jnp.full(shape, nbrs.reference_position.shape[0], nbrs.idx.dtype),
+            max_occupancy=k,
+            cell_list_capacity=(
+                None
+                if capacity.get("cell_list_capacity") is None
+                else int(capacity["cell_list_capacity"])
+            ),
+        )
+        nbrs, over = self._rebuild(nbrs, st)
+        if over:
+            raise ValueError(
+                f"the stored neighbour capacity {capacity} does not hold the resumed state's pairs"
+            )
+        return nbrs
+
     def _template(self, nbrs):
         """The compiled functions of this list capacity, with its template (`list_template`)."""
         key, template = list_template(nbrs)
@@ -746,10 +772,15 @@ class Simulator:
         The neighbour list is rebuilt from the positions at the start of every chunk, so a run
         resumed from a chunk boundary repeats the uninterrupted one. `resume = (state, monitor,
         saves_done)` continues from a chunk-end state (already initialised) with its monitor;
-        the result then holds that state and the remaining saves. `on_chunk(state, monitor,
-        mons, snaps, saves_done)` is called after each finished chunk (e.g. to write a restart
-        file), before `progress`; `on_start(state)` once with the initialised start state (not
-        on resume).
+        the result then holds that state and the remaining saves; a fourth item, the
+        `list_capacity` of the interrupted run's list, makes the resumed run allocate a list of
+        the same static capacities (`allocate_like`), so it runs the same compiled program and
+        repeats the uninterrupted run to round-off (without it the capacities follow from the
+        resumed state, and a run resumed after the impact departs from the uninterrupted one at
+        the 1e-3 level, as round-off grows there). `on_chunk(state, monitor, mons, snaps,
+        saves_done, capacity)` is called after each finished chunk (e.g. to write a restart
+        file) with the list's `list_capacity`, before `progress`; `on_start(state)` once with the
+        initialised start state (not on resume).
         """
         cfg = self.cfg
         dtype = st0.x.dtype
@@ -758,7 +789,8 @@ class Simulator:
             chunk_saves = _pick_chunk(n_saves, steps_per_save)
         timing = {"compile": 0.0, "run": 0.0, "allocate": 0.0}
         t0 = time.perf_counter()
-        nbrs = self.allocate(st0)
+        stored = resume[3] if resume is not None and len(resume) > 3 else None
+        nbrs = self.allocate(st0) if stored is None else self.allocate_like(st0, stored)
         timing["allocate"] += time.perf_counter() - t0
         dt_a = jnp.asarray(dt, dtype)
         vb = jnp.asarray(v_bound, dtype)
@@ -774,7 +806,7 @@ class Simulator:
             if on_start is not None:
                 on_start(st)
         else:
-            st, mon, done = resume
+            st, mon, done = resume[:3]
         first = st  # the saved t0 snapshot: initialised, so it holds the surface flags
         start_done = done
         snaps_all: list = []
@@ -822,7 +854,7 @@ class Simulator:
             mons_all.append(jax.device_get(mons))
             done += n_int
             if on_chunk is not None:
-                on_chunk(st, mon, snaps_all[-1], mons_all[-1], done)
+                on_chunk(st, mon, snaps_all[-1], mons_all[-1], done, list_capacity(nbrs))
             if progress is not None:
                 progress(done, n_saves, float(st.t))
 
@@ -854,6 +886,16 @@ class Simulator:
             capacity=int(nbrs.max_occupancy),
             reallocations=reallocs,
         )
+
+
+def list_capacity(nbrs) -> dict:
+    """The static capacities of a neighbour list: `max_occupancy` (slots per row of a dense
+    list, pairs of a sparse one) and jax-md's `cell_list_capacity` (None without a cell list)."""
+    cap = nbrs.cell_list_capacity
+    return {
+        "max_occupancy": int(nbrs.max_occupancy),
+        "cell_list_capacity": None if cap is None else int(cap),
+    }
 
 
 def _pick_chunk(n_saves: int, steps_per_save: int, target_steps: int = 2000) -> int:

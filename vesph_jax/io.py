@@ -411,8 +411,9 @@ class ProgressFile:
     Holds ``/particles/<field>`` and ``/particles/T`` for every finished save, ``/series/T``,
     ``/series/spread``, ``/series/height``, ``/monitor/<name>``, and in ``/restart`` everything a
     run needs to go on from the last chunk end: every particle's state (fluid and wall), the
-    monitor, the saves done, the step, t, Δt and the steps per save (the neighbour list is rebuilt
-    from the positions at every chunk start, so it need not be stored). The root attribute
+    monitor, the saves done, the step, t, Δt, the steps per save, and the neighbour list's
+    static capacities (attributes ``list_max_occupancy``, ``list_cell_capacity``; the list itself
+    is rebuilt from the positions at every chunk start, so its arrays need not be stored). The root attribute
     ``status`` is "running"; the finished run replaces the file atomically (`write_run`). An
     interrupted run (Ctrl-C, kill) leaves this file readable with every finished chunk, and
     `vesph run --resume FILE` goes on from it.
@@ -473,8 +474,9 @@ class ProgressFile:
             self.f["particles"][k][0] = np.asarray(v)
         self.f.flush()
 
-    def chunk(self, st, mon, snaps, mons, done: int) -> None:
-        """Append a finished chunk's saves and replace the restart state; flush."""
+    def chunk(self, st, mon, snaps, mons, done: int, capacity: dict | None = None) -> None:
+        """Append a finished chunk's saves and replace the restart state (with the neighbour
+        list's static capacities `capacity`, `integrator.list_capacity`); flush."""
         from . import diagnostics
 
         f = self.f
@@ -517,6 +519,10 @@ class ProgressFile:
                 if k in g:
                     del g[k]
                 g.create_dataset(k, data=v)
+        if capacity is not None:
+            gr.attrs["list_max_occupancy"] = int(capacity["max_occupancy"])
+            cell = capacity.get("cell_list_capacity")
+            gr.attrs["list_cell_capacity"] = -1 if cell is None else int(cell)
         gr.attrs["saves_done"] = int(done)
         gr.attrs["t"] = float(np.asarray(st.t))
         gr.attrs["step"] = int(np.asarray(st.step))
@@ -554,4 +560,17 @@ def read_restart(path) -> dict:
             },
             "t": f["particles"]["T"][: done + 1],
             "monitor_rows": {k: f["monitor"][k][:done] for k in f["monitor"]},
+            # absent in files written before session 10: the list is then sized from the state
+            "list_capacity": (
+                {
+                    "max_occupancy": int(gr.attrs["list_max_occupancy"]),
+                    "cell_list_capacity": (
+                        None
+                        if int(gr.attrs["list_cell_capacity"]) < 0
+                        else int(gr.attrs["list_cell_capacity"])
+                    ),
+                }
+                if "list_max_occupancy" in gr.attrs
+                else None
+            ),
         }
