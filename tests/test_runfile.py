@@ -92,3 +92,44 @@ def test_run_file_stored_in_hdf5_reloads_to_the_same_run(tmp_path, tiny_run_file
         for name in ("T", "spread", "height"):
             np.testing.assert_array_equal(f1["series"][name][()], f2["series"][name][()])
         np.testing.assert_array_equal(f1["particles"]["x"][()], f2["particles"]["x"][()])
+
+
+def test_file_values_are_checked_like_flags(tmp_path, capsys):
+    """A file's values go through the flags' own types and choices: `field` (and its older
+    name `stress`) must be a colour field, `precision` one of the two."""
+    parser = build_parser()
+    p = tmp_path / "f.toml"
+    p.write_text('field = "p"\n')
+    assert _apply_config(parser, ["run", "--config", str(p)], str(p)).field == "p"
+    p.write_text('stress = "speed"\n')  # files written for the flag's name before session 10
+    assert _apply_config(parser, ["run", "--config", str(p)], str(p)).field == "speed"
+    for text in ('field = "bogus"\n', 'precision = "float16"\n', "quiet = 1\n"):
+        p.write_text(text)
+        assert main(["run", "--config", str(p), "--quiet"]) == 2, text
+        assert capsys.readouterr().err.strip()
+
+
+def test_sweep_and_fit_files_take_their_own_flags(tmp_path):
+    from vesph_jax.cli import sweep_from_args
+
+    parser = build_parser()
+    p = tmp_path / "sweep.toml"
+    p.write_text(
+        're = 0.2\nwi = [0.1, 0.3, 1]\nbeta = "0.05,0.1"\nbatch-mode = "map"\n'
+        "max-batch = 4\nparticles = true\nshifting = false\n[set]\nshift_a = 2.0\n"
+    )
+    argv = ["sweep", "--config", str(p), "--beta", "0.1"]
+    args = _apply_config(parser, argv, str(p), parser.sweep_parser)
+    opts, points, _, _ = sweep_from_args(args)
+    assert sorted({pt[1] for pt in points}) == [0.1, 0.3, 1.0]
+    assert {pt[2] for pt in points} == {0.1}  # the command line overrides the file
+    assert (args.batch_mode, args.max_batch, args.particles) == ("map", 4, True)
+    assert opts.shifting is False and opts.scene["shift_a"] == 2.0
+    p.write_text("wi = [0.1, true]\n")
+    assert main(["sweep", "--config", str(p), "--quiet"]) == 2
+    p.write_text("batch_mode = 'map'\n")
+    assert main(["sweep", "--config", str(p), "--quiet"]) == 2  # did you mean 'batch-mode'
+    f = tmp_path / "fit.toml"
+    f.write_text('observed = "obs.h5"\ninit = 0.5\nparam = "wi"\n')
+    args = _apply_config(parser, ["fit", "--config", str(f)], str(f), parser.fit_parser)
+    assert (args.observed, args.init, args.param) == ("obs.h5", "0.5", "wi")  # as --init 0.5

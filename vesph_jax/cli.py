@@ -554,17 +554,82 @@ def format_summary(res, out: str, png: str | None) -> str:
 # ------------------------------------------------------------------------------------------------
 
 
+#: Flags a run file cannot hold (they name files to read, or are the set table).
+_NOT_IN_FILES = {"config", "resume", "help", "set"}
+
+
+def _flag_table(sub) -> dict:
+    """The top-level keys of a run file for subcommand parser `sub` and their TOML types: its
+    long flags without the dashes (`t-end`, `no-png`, `batch-mode`, ...)."""
+    table = {}
+    for a in sub._actions:
+        names = [o[2:] for o in a.option_strings if o.startswith("--")]
+        if not names or names[0] in _NOT_IN_FILES:
+            continue
+        if a.nargs == 0:
+            typ = bool
+        elif a.type is int:
+            typ = int
+        elif a.type is float:
+            typ = float
+        elif a.type is _float_list:
+            typ = (float, list, str)  # a number, a list of numbers, or "0.5,1,2"
+        elif a.type is _dt_arg:
+            typ = (str, float)
+        elif isinstance(a.default, str) and _is_number_list(a.default):
+            typ = (float, list, str)  # a comma-list string flag such as fit's --init
+        else:
+            typ = str
+        # the first long name only: `--stress` is the older `--field` (runfile.KEY_ALIASES)
+        # and `--no-shifting` is `shifting = false`
+        table[names[0]] = typ
+    return table
+
+
+def _is_number_list(text: str) -> bool:
+    try:
+        _float_list(text)
+    except (ValueError, argparse.ArgumentTypeError):
+        return False
+    return True
+
+
+def _flag_tokens(sub, flags: dict) -> list[str]:
+    """The command-line tokens of a run file's top-level values, so that argparse checks their
+    types and choices as it checks typed flags."""
+    actions = {o[2:]: a for a in sub._actions for o in a.option_strings if o.startswith("--")}
+    out: list[str] = []
+    for key, value in flags.items():
+        a = actions[key]
+        if isinstance(a, argparse.BooleanOptionalAction):
+            out.append(("--" if value else "--no-") + a.option_strings[0][2:])
+        elif a.nargs == 0:
+            if not isinstance(value, bool):
+                raise UsageError(f"--config: {key} must be true or false, got {value!r}")
+            if value:
+                out.append("--" + key)
+        elif isinstance(value, list):
+            if not value or not all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) for v in value
+            ):
+                raise UsageError(f"--config: {key} must be a list of numbers, got {value!r}")
+            out += ["--" + key, ",".join(repr(float(v)) for v in value)]
+        else:
+            out += ["--" + key, repr(value) if isinstance(value, float) else str(value)]
+    return out
+
+
 def _apply_config(parser, argv: list[str], path: str, sub=None):
-    """Re-parse `argv` with the run file's values as defaults; its [set] items come first."""
+    """Parse the run file's values as flags given before `argv`'s own (which override them);
+    its [set] items come before the command line's."""
     from .runfile import RunFileError, load
 
+    sub = parser.run_parser if sub is None else sub
     try:
-        flags, settings = load(path)
+        flags, settings = load(path, _flag_table(sub))
     except RunFileError as e:
         raise UsageError(f"--config: {e}") from None
-    sub = parser.run_parser if sub is None else sub
-    sub.set_defaults(**{k.replace("-", "_"): v for k, v in flags.items()})
-    args = parser.parse_args(argv)
+    args = parser.parse_args([argv[0], *_flag_tokens(sub, flags), *argv[1:]])
     args.settings = [f"{k}={v}" for k, v in settings.items()] + list(args.settings)
     return args
 
@@ -879,8 +944,8 @@ def cmd_picture(args) -> int:
                 plot_run(args.run, out, field=args.field, times=times)
             else:
                 plot_shapes(runs, out, times=times, field=args.field)
-        except ValueError as e:
-            raise UsageError(f"--times: {e}") from None
+        except ValueError as e:  # a snapshot time outside the run; plot of a run in progress
+            raise UsageError(str(e)) from None
     else:
         import shutil
 

@@ -331,7 +331,7 @@ def read_run(path, particles: bool = True) -> dict:
 
     Returns a dict with
       * "attrs": root attributes (JSON ones decoded: dicts, lists),
-      * "summary", "conventions": the attributes of those groups,
+      * "summary", "conventions": the attributes of those groups ({} for a run in progress),
       * "series": name -> array [n_save] (T, spread, height, cluster_size, energy_*),
       * "monitor": name -> array [n_save − 1] (intervals ending at T[1:]),
       * "particles": name -> array [n_save, n_fluid] (plus id, T), only if `particles`.
@@ -341,8 +341,9 @@ def read_run(path, particles: bool = True) -> dict:
     with h5py.File(os.fspath(path), "r") as f:
         out = {
             "attrs": _decode_attrs(f),
-            "summary": _decode_attrs(f["summary"]),
-            "conventions": _decode_attrs(f["conventions"]),
+            # a run in progress (`ProgressFile`) has neither yet
+            "summary": _decode_attrs(f["summary"]) if "summary" in f else {},
+            "conventions": _decode_attrs(f["conventions"]) if "conventions" in f else {},
             "series": {k: f["series"][k][()] for k in f["series"]},
             "monitor": {k: f["monitor"][k][()] for k in f["monitor"]},
         }

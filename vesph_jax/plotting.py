@@ -178,6 +178,23 @@ def _colourbar(fig_or_sub, sc, axs, field: str) -> None:
     cb.set_label(FIELD_LABELS[field])
 
 
+def _run_meta(run: dict, path) -> dict:
+    """d0, dx, re, wi, beta of a run file: root attributes of a finished run, the stored
+    configuration (`config_toml`) of a run in progress."""
+    at = run["attrs"]
+    if all(k in at for k in ("d0", "dx", "re", "wi", "beta")):
+        return {k: float(at[k]) for k in ("d0", "dx", "re", "wi", "beta")}
+    from . import runfile
+
+    text = at.get("config_toml")
+    if text is None:
+        raise ValueError(f"{path}: neither run attributes nor a stored configuration")
+    text = text.decode() if isinstance(text, bytes) else str(text)
+    opts = runfile.options_from(*runfile.stored_configuration(text, str(path)))
+    scene = opts.drop()
+    return {"d0": scene.d0, "dx": scene.dx, "re": opts.re, "wi": opts.wi, "beta": opts.beta}
+
+
 def plot_run(
     h5_path,
     png_path,
@@ -215,6 +232,11 @@ def plot_run(
 
     run = read_run(h5_path)
     at, summ, ser, par = run["attrs"], run["summary"], run["series"], run["particles"]
+    if not summ:
+        raise ValueError(
+            f"{h5_path} is a run in progress (no diagnostics yet): finish it with "
+            "`vesph run --resume`, or look at it with `vesph shapes` or `vesph animate`"
+        )
     T = np.asarray(ser["T"])
     Tp = np.asarray(par["T"]) if "T" in par else T
     d0, dx = float(at["d0"]), float(at["dx"])
@@ -351,8 +373,8 @@ def plot_shapes(h5_paths, png_path, times=None, field: str = "txx", dpi: int = 1
     rows = []
     for path in h5_paths:
         run = read_run(path)
-        at, par = run["attrs"], run["particles"]
-        d0 = float(at["d0"])
+        par, meta = run["particles"], _run_meta(run, path)
+        d0 = meta["d0"]
         Tp = np.asarray(par["T"]) if "T" in par else np.asarray(run["series"]["T"])
         rows.append(
             {
@@ -360,10 +382,10 @@ def plot_shapes(h5_paths, png_path, times=None, field: str = "txx", dpi: int = 1
                 "x": par["x"] / d0,
                 "y": par["y"] / d0,
                 "val": _field_values(par, field),
-                "dxd": float(at["dx"]) / d0,
+                "dxd": meta["dx"] / d0,
                 "label": (
-                    rf"Re = {float(at['re']):g}, Wi = {float(at['wi']):g}, "
-                    rf"$\beta$ = {float(at['beta']):g}"
+                    rf"Re = {meta['re']:g}, Wi = {meta['wi']:g}, $\beta$ = {meta['beta']:g}"
+                    + ("" if run["summary"] else " (in progress)")
                 ),
             }
         )

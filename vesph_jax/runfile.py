@@ -46,9 +46,11 @@ FLAG_KEYS: dict[str, Any] = {
     "out": str,
     "png": str,
     "no-png": bool,
-    "stress": str,
+    "field": str,
     "quiet": bool,
 }
+#: Older names of top-level keys: the flag `--field` was `--stress` before session 10.
+KEY_ALIASES = {"stress": "field"}
 #: The table of `--set` items.
 SET_TABLE = "set"
 
@@ -88,11 +90,16 @@ def set_tables() -> dict[str, Any]:
     return {**SCENE_CHOICES, **SOLVER_CHOICES, **RUN_CHOICES}
 
 
-def parse_text(text: str, source: str = "<string>") -> tuple[dict, dict]:
+def parse_text(
+    text: str, source: str = "<string>", flag_keys: dict[str, Any] | None = None
+) -> tuple[dict, dict]:
     """TOML text -> (flags, settings): flag values by key, and the `[set]` items by key.
 
-    Raises `RunFileError` for invalid TOML, unknown keys (with a did-you-mean) or wrong types.
+    `flag_keys`: the top-level keys and their types (default `FLAG_KEYS`, the `vesph run`
+    flags; the CLI passes those of `vesph sweep` and `vesph fit` for their files). Raises
+    `RunFileError` for invalid TOML, unknown keys (with a did-you-mean) or wrong types.
     """
+    flag_keys = FLAG_KEYS if flag_keys is None else flag_keys
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
@@ -113,25 +120,28 @@ def parse_text(text: str, source: str = "<string>") -> tuple[dict, dict]:
                 typ = valid_set[k]
                 settings[k] = _check_type(f"{source}: [set] ", k, v, typ)
             continue
-        if key not in FLAG_KEYS:
+        if key in KEY_ALIASES and KEY_ALIASES[key] in flag_keys:
+            key = KEY_ALIASES[key]
+        if key not in flag_keys:
             alt = key.replace("_", "-")
-            if alt in FLAG_KEYS:
+            if alt in flag_keys:
                 hint = f" (did you mean {alt!r}?)"
             elif key in valid_set:
                 hint = f" (it is a choice: put it under [{SET_TABLE}])"
             else:
-                hint = _hint(key, FLAG_KEYS)
+                hint = _hint(key, flag_keys)
             raise RunFileError(
                 f"{source}: unknown key {key!r}{hint}; valid keys: "
-                + ", ".join(sorted(FLAG_KEYS))
+                + ", ".join(sorted(flag_keys))
                 + f", and the table [{SET_TABLE}]"
             )
-        flags[key] = _check_type(f"{source}: ", key, value, FLAG_KEYS[key])
+        flags[key] = _check_type(f"{source}: ", key, value, flag_keys[key])
     return flags, settings
 
 
-def load(path: str) -> tuple[dict, dict]:
-    """Read a run file: a `.toml` file, or the resolved configuration stored in a run's HDF5 file."""
+def load(path: str, flag_keys: dict[str, Any] | None = None) -> tuple[dict, dict]:
+    """Read a run file: a `.toml` file (top-level keys `flag_keys`, see `parse_text`), or the
+    resolved configuration stored in a run's HDF5 file."""
     if str(path).endswith((".h5", ".hdf5")):
         import h5py
 
@@ -152,7 +162,7 @@ def load(path: str) -> tuple[dict, dict]:
             raise RunFileError(f"{path}: cannot read: {e.strerror}") from None
         except UnicodeDecodeError:
             raise RunFileError(f"{path}: not a UTF-8 text file") from None
-    return parse_text(text, str(path))
+    return parse_text(text, str(path), flag_keys)
 
 
 def stored_configuration(text: str, source: str) -> tuple[dict, dict]:
