@@ -63,4 +63,12 @@ def test_notebook_executes(path, tmp_path, monkeypatch):
         assert ns["res"].converged, ns["res"].message
         assert abs(ns["res"].params["wi"] - 1.0) < 0.05  # observation made at Wi* = 1
     if path.stem == "drop_impact_tour":
+        from PIL import Image
+
         assert os.path.exists(tmp_path / "tour_run.xdmf")
+        with Image.open(tmp_path / "tour_run.gif") as im:
+            assert im.n_frames == ns["res"].T.size  # one frame per save
+        for name in ("tour_run.png", "tour_shapes.png"):
+            with Image.open(tmp_path / name) as im:
+                assert im.size[0] > 500, name
+        assert ns["res"].summary["T_contact"] < ns["res"].T[-1]  # the drop reached the wall
