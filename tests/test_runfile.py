@@ -133,3 +133,28 @@ def test_sweep_and_fit_files_take_their_own_flags(tmp_path):
     f.write_text('observed = "obs.h5"\ninit = 0.5\nparam = "wi"\n')
     args = _apply_config(parser, ["fit", "--config", str(f)], str(f), parser.fit_parser)
     assert (args.observed, args.init, args.param) == ("obs.h5", "0.5", "wi")  # as --init 0.5
+
+
+def test_file_values_with_a_leading_minus_and_a_fit_file_with_observed(tmp_path, capsys):
+    parser = build_parser()
+    f = tmp_path / "fit.toml"
+    f.write_text('observed = "-obs.h5"\ninit = "-1e-3"\nt-min = -1e-5\n')
+    args = _apply_config(parser, ["fit", "--config", str(f)], str(f), parser.fit_parser)
+    assert (args.observed, args.init, args.t_min) == ("-obs.h5", "-1e-3", -1e-5)
+    # `observed` from the file satisfies the fit's required input: the error is the missing file
+    f.write_text('observed = "missing.h5"\n')
+    assert main(["fit", "--config", str(f)]) == 2
+    err = capsys.readouterr().err
+    assert "missing.h5" in err and "required" not in err
+    assert main(["fit"]) == 2
+    assert "--observed is required" in capsys.readouterr().err
+
+
+def test_partial_names_and_abbreviated_flags_are_refused(tmp_path):
+    out = str(tmp_path / "a.partial.h5")
+    assert main(["run", "--out", out, "--quiet"]) == 2
+    assert main(["run", "--resu", out]) == 2  # no abbreviations
+    from vesph_jax.cli import final_path, partial_path
+
+    for name in ("run.h5", "run", "dir.v2/run.h5"):
+        assert final_path(partial_path(name)) == name

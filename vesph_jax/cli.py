@@ -33,7 +33,12 @@ class UsageError(Exception):
 
 
 class _Parser(argparse.ArgumentParser):
-    """argparse with one-line errors: ``vesph: error: <message>`` and exit status 2."""
+    """argparse with one-line errors: ``vesph: error: <message>`` and exit status 2; no
+    abbreviated flags (`--resume` and run files check flag names literally)."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("allow_abbrev", False)
+        super().__init__(*args, **kwargs)
 
     def error(self, message):  # noqa: D401 - argparse API
         raise UsageError(message)
@@ -120,7 +125,8 @@ def _add_run_flags(
     p.add_argument("--out", default=out_default, help="output HDF5 file (default: %(default)s)")
     p.add_argument("--png", default=None, help="output PNG (default: --out with suffix .png)")
     p.add_argument("--no-png", action="store_true", help="do not write the PNG")
-    _add_field_flag(p, "field colouring the PNG's particle snapshots")
+    if (not lists) if resume is None else resume:  # `vesph run` only: its PNG has snapshots
+        _add_field_flag(p, "field colouring the PNG's particle snapshots")
     p.add_argument(
         "--set",
         action="append",
@@ -230,7 +236,8 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     _add_run_flags(ft, d, lists=False, out_default="vesph_fit.json", resume=False)
-    ft.add_argument("--observed", required=True, help="observed curve: run .h5 or .csv")
+    # checked in `fit_from_args`, not by argparse: a run file (--config) may give it
+    ft.add_argument("--observed", default=None, help="observed curve: run .h5 or .csv (required)")
     ft.add_argument(
         "--param", default="wi", help="fitted parameter(s): wi, beta or wi,beta (default: wi)"
     )
@@ -613,9 +620,11 @@ def _flag_tokens(sub, flags: dict) -> list[str]:
                 isinstance(v, (int, float)) and not isinstance(v, bool) for v in value
             ):
                 raise UsageError(f"--config: {key} must be a list of numbers, got {value!r}")
-            out += ["--" + key, ",".join(repr(float(v)) for v in value)]
+            out.append(f"--{key}=" + ",".join(repr(float(v)) for v in value))
         else:
-            out += ["--" + key, repr(value) if isinstance(value, float) else str(value)]
+            # one `--key=value` token: argparse would take a separate "-1e-3" or "-x.h5" for
+            # an option
+            out.append(f"--{key}=" + (repr(value) if isinstance(value, float) else str(value)))
     return out
 
 
@@ -639,6 +648,8 @@ def cmd_run(args, argv: list[str]) -> int:
     if args.resume is not None:
         return cmd_resume(args, argv)
     opts, out, png = options_from_args(args)  # raises UsageError before any jax import
+    if _is_partial(out):
+        raise UsageError(f"--out {out!r}: names ending in .partial are for runs in progress")
 
     from .drop_run import run_drop
     from .integrator import SimulationError
@@ -659,14 +670,33 @@ def cmd_run(args, argv: list[str]) -> int:
     except SimulationError as e:
         print(f"vesph: error: {e} (the run so far: {partial})", file=sys.stderr)
         return EXIT_FAILED
+    except KeyboardInterrupt:
+        print(
+            f"vesph: interrupted; the run so far is in {partial}: go on with "
+            f"`vesph run --resume {out}`",
+            file=sys.stderr,
+        )
+        return 130
     return _finish_run(res, args, argv, out, png, partial=partial)
 
 
 def partial_path(out: str) -> str:
     """Where `vesph run --out OUT` keeps the run in progress: OUT with `.partial` before its
-    suffix (`vesph_run.h5` → `vesph_run.partial.h5`)."""
+    suffix (`vesph_run.h5` → `vesph_run.partial.h5`; `run` → `run.partial`)."""
     stem, ext = os.path.splitext(out)
-    return stem + ".partial" + (ext or ".h5")
+    return stem + ".partial" + ext
+
+
+def _is_partial(path: str) -> bool:
+    return os.path.splitext(path)[0].endswith(".partial") or path.endswith(".partial")
+
+
+def final_path(partial: str) -> str:
+    """The OUT of a run in progress `partial_path(OUT)`."""
+    if partial.endswith(".partial"):
+        return partial[: -len(".partial")]
+    stem, ext = os.path.splitext(partial)
+    return stem[: -len(".partial")] + ext
 
 
 def cmd_resume(args, argv: list[str]) -> int:
@@ -679,16 +709,17 @@ def cmd_resume(args, argv: list[str]) -> int:
             raise UsageError(
                 f"{flag} cannot go with --resume: the run goes on with its stored configuration"
             )
-    if not os.path.splitext(path)[0].endswith(".partial") and os.path.isfile(partial_path(path)):
+    if not _is_partial(path) and os.path.isfile(partial_path(path)):
         # `--resume RUN.h5`: the run in progress of `--out RUN.h5` (RUN.h5 itself, if it exists,
         # is an earlier, finished run)
         path = partial_path(path)
     if not os.path.isfile(path):
         raise UsageError(f"--resume {path!r}: no such file")
     explicit_out = any(a == "--out" or a.startswith("--out=") for a in argv)
-    stem, ext = os.path.splitext(path)
-    default_out = stem[: -len(".partial")] + ext if stem.endswith(".partial") else path
+    default_out = final_path(path) if _is_partial(path) else path
     out = _check_output(args.out if explicit_out else default_out, "--out")
+    if _is_partial(out):
+        raise UsageError(f"--out {out!r}: names ending in .partial are for runs in progress")
     png = None
     if not args.no_png:
         png = _check_output(args.png or os.path.splitext(out)[0] + ".png", "--png")
@@ -709,6 +740,9 @@ def cmd_resume(args, argv: list[str]) -> int:
     except SimulationError as e:
         print(f"vesph: error: {e} (the run so far: {path})", file=sys.stderr)
         return EXIT_FAILED
+    except KeyboardInterrupt:
+        print(f"vesph: interrupted; go on with `vesph run --resume {path}`", file=sys.stderr)
+        return 130
     return _finish_run(res, args, argv, out, png, partial=path)
 
 
@@ -814,6 +848,8 @@ def cmd_sweep(args, argv: list[str]) -> int:
 
 def fit_from_args(args):
     """Check the `fit` arguments: (RunOptions, params, init, out, png)."""
+    if args.observed is None:
+        raise UsageError("--observed is required (on the command line or in the --config file)")
     params = [p.strip() for p in args.param.split(",") if p.strip()]
     valid = ("wi", "beta")
     if not params or len(set(params)) != len(params) or not set(params) <= set(valid):

@@ -649,7 +649,9 @@ class Simulator:
         """A list from `st` with the static capacities of an earlier one: `capacity` is its
         `list_capacity` dict (`max_occupancy`, `cell_list_capacity`). A run resumed from a chunk
         end then compiles and runs the program of the uninterrupted run, whose list at that
-        chunk start was rebuilt in the same buffers (`simulate`)."""
+        chunk start was rebuilt in the same buffers (`simulate`). If the state's pairs overflow
+        those buffers, the list is allocated afresh with the stored `extra` capacity, as
+        `simulate` does when a chunk start's rebuild overflows."""
         nbrs = self.allocate(st)
         k = int(capacity["max_occupancy"])
         # buffers of the stored shape (dense: rows × K; sparse: 2 × K), rebuilt below
@@ -665,10 +667,8 @@ class Simulator:
             ),
         )
         nbrs, over = self._rebuild(nbrs, st)
-        if over:
-            raise ValueError(
-                f"the stored neighbour capacity {capacity} does not hold the resumed state's pairs"
-            )
+        if over:  # as `simulate` does when a chunk start's rebuild overflows
+            nbrs = self.allocate(st, extra_capacity=int(capacity.get("extra", 0)))
         return nbrs
 
     def _template(self, nbrs):
@@ -773,13 +773,14 @@ class Simulator:
         resumed from a chunk boundary repeats the uninterrupted one. `resume = (state, monitor,
         saves_done)` continues from a chunk-end state (already initialised) with its monitor;
         the result then holds that state and the remaining saves; a fourth item, the
-        `list_capacity` of the interrupted run's list, makes the resumed run allocate a list of
+        `list_capacity` of the interrupted run's list (with the `extra` capacity its
+        reallocations had reached), makes the resumed run allocate a list of
         the same static capacities (`allocate_like`), so it runs the same compiled program and
         repeats the uninterrupted run to round-off (without it the capacities follow from the
         resumed state, and a run resumed after the impact departs from the uninterrupted one at
         the 1e-3 level, as round-off grows there). `on_chunk(state, monitor, mons, snaps,
         saves_done, capacity)` is called after each finished chunk (e.g. to write a restart
-        file) with the list's `list_capacity`, before `progress`; `on_start(state)` once with the
+        file) with the list's `list_capacity` and `extra`, before `progress`; `on_start(state)` once with the
         initialised start state (not on resume).
         """
         cfg = self.cfg
@@ -791,6 +792,7 @@ class Simulator:
         t0 = time.perf_counter()
         stored = resume[3] if resume is not None and len(resume) > 3 else None
         nbrs = self.allocate(st0) if stored is None else self.allocate_like(st0, stored)
+        extra = 0 if stored is None else int(stored.get("extra", 0))
         timing["allocate"] += time.perf_counter() - t0
         dt_a = jnp.asarray(dt, dtype)
         vb = jnp.asarray(v_bound, dtype)
@@ -812,7 +814,6 @@ class Simulator:
         snaps_all: list = []
         mons_all: list = []
         reallocs = 0
-        extra = 0
         fresh = True  # the list was just built from `st` (allocation): no rebuild needed
         while done < n_saves:
             n_int = min(chunk_saves, n_saves - done)
@@ -854,7 +855,8 @@ class Simulator:
             mons_all.append(jax.device_get(mons))
             done += n_int
             if on_chunk is not None:
-                on_chunk(st, mon, snaps_all[-1], mons_all[-1], done, list_capacity(nbrs))
+                cap = {**list_capacity(nbrs), "extra": extra}
+                on_chunk(st, mon, snaps_all[-1], mons_all[-1], done, cap)
             if progress is not None:
                 progress(done, n_saves, float(st.t))
 

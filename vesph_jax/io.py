@@ -413,7 +413,7 @@ class ProgressFile:
     ``/series/spread``, ``/series/height``, ``/monitor/<name>``, and in ``/restart`` everything a
     run needs to go on from the last chunk end: every particle's state (fluid and wall), the
     monitor, the saves done, the step, t, Δt, the steps per save, and the neighbour list's
-    static capacities (attributes ``list_max_occupancy``, ``list_cell_capacity``; the list itself
+    static capacities (attributes ``list_max_occupancy``, ``list_cell_capacity``, ``list_extra``; the list itself
     is rebuilt from the positions at every chunk start, so its arrays need not be stored). The root attribute
     ``status`` is "running"; the finished run replaces the file atomically (`write_run`). An
     interrupted run (Ctrl-C, kill) leaves this file readable with every finished chunk, and
@@ -524,6 +524,7 @@ class ProgressFile:
             gr.attrs["list_max_occupancy"] = int(capacity["max_occupancy"])
             cell = capacity.get("cell_list_capacity")
             gr.attrs["list_cell_capacity"] = -1 if cell is None else int(cell)
+            gr.attrs["list_extra"] = int(capacity.get("extra", 0))
         gr.attrs["saves_done"] = int(done)
         gr.attrs["t"] = float(np.asarray(st.t))
         gr.attrs["step"] = int(np.asarray(st.step))
@@ -570,6 +571,7 @@ def read_restart(path) -> dict:
                         if int(gr.attrs["list_cell_capacity"]) < 0
                         else int(gr.attrs["list_cell_capacity"])
                     ),
+                    "extra": int(gr.attrs.get("list_extra", 0)),
                 }
                 if "list_max_occupancy" in gr.attrs
                 else None
