@@ -65,7 +65,7 @@ def cells(groups):
     if "wi" in groups:
         for beta in (0.01, 0.1):
             for form in ("tau", "log"):
-                for wi in (0.01, 0.1, 1.0, 10.0, 100.0, 1000.0):
+                for wi in (0.01, 0.1, 1.0, 10.0, 100.0, 1000.0, 1e4, 1e5):
                     out.append(
                         {
                             "group": "wi",
