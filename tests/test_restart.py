@@ -93,11 +93,14 @@ def test_killed_run_is_readable_and_resumable(tmp_path, tiny_run_file):
     proc.wait(timeout=60)
     assert seen >= 3, "the run did not report two chunks"
     assert out.read_bytes() == before
+    with open(tmp_path / "k.partial.xdmf") as fh:  # ParaView's view of the run in progress
+        n_times = fh.read().count("<Time Value=")
     with h5py.File(partial) as f:
         assert f.attrs["status"] == "running"
         done = int(f["restart"].attrs["saves_done"])
         assert done >= 2  # both reported chunks are in the file
         assert f["particles/x"].shape[0] >= done + 1
+        assert n_times in (done, done + 1)  # rewritten with each chunk (a kill may fall between)
         assert np.all(np.isfinite(f["series/spread"][: done + 1]))
     from vesph_jax.cli import main
 
@@ -109,7 +112,7 @@ def test_killed_run_is_readable_and_resumable(tmp_path, tiny_run_file):
     with h5py.File(out) as f:
         assert f["series/T"].shape[0] == 31
         assert "summary" in f and "status" not in f.attrs
-    assert not partial.exists()
+    assert not partial.exists() and not (tmp_path / "k.partial.xdmf").exists()
 
 
 def _interrupted(path, opts):

@@ -755,10 +755,11 @@ def _finish_run(res, args, argv, out, png, partial: str | None = None) -> int:
         print(f"vesph: error: could not write {out!r}: {e}", file=sys.stderr)
         return EXIT_FAILED
     if partial is not None and os.path.abspath(partial) != os.path.abspath(out):
-        try:
-            os.remove(partial)
-        except FileNotFoundError:
-            pass
+        for leftover in (partial, os.path.splitext(partial)[0] + ".xdmf"):
+            try:
+                os.remove(leftover)
+            except FileNotFoundError:
+                pass
     if png:
         from .plotting import plot_run
 

@@ -417,7 +417,8 @@ class ProgressFile:
     is rebuilt from the positions at every chunk start, so its arrays need not be stored). The root attribute
     ``status`` is "running"; the finished run replaces the file atomically (`write_run`). An
     interrupted run (Ctrl-C, kill) leaves this file readable with every finished chunk, and
-    `vesph run --resume FILE` goes on from it.
+    `vesph run --resume FILE` goes on from it. After every chunk the XDMF description of the
+    saves so far is rewritten next to it (`paraview.write_xdmf`), so ParaView opens it too.
     """
 
     def __init__(
@@ -528,6 +529,11 @@ class ProgressFile:
         gr.attrs["saves_done"] = int(done)
         gr.attrs["t"] = float(np.asarray(st.t))
         gr.attrs["step"] = int(np.asarray(st.step))
+        f.flush()
+        # ParaView can open the run in progress too: the description of the saves so far
+        from .paraview import write_xdmf
+
+        write_xdmf(self.path, h5file=f)
         f.flush()
 
     def close(self) -> None:

@@ -53,37 +53,57 @@ def _row(h5name: str, path: str, k: int, shape, dtype) -> str:
     )
 
 
-def write_xdmf(h5_path: str, xdmf_path: str | None = None) -> str:
+def write_xdmf(h5_path: str, xdmf_path: str | None = None, *, h5file=None) -> str:
     """Write the XDMF description of the run file `h5_path`; returns the XDMF path.
 
     Adds `/paraview/zero` (the z coordinate, zeros of shape [n_fluid]) to the HDF5 file if absent.
+    `h5file`: the file already open for writing (a run in progress, `io.ProgressFile`, which
+    rewrites the description after every chunk); otherwise `h5_path` is opened here.
     """
+    import contextlib
+
     import h5py
-    import numpy as np
 
     h5_path = os.fspath(h5_path)
     if xdmf_path is None:
         xdmf_path = os.path.splitext(h5_path)[0] + ".xdmf"
-    with h5py.File(h5_path, "r") as f:
-        has_zero = "paraview" in f and "zero" in f["paraview"]
-    with h5py.File(h5_path, "r" if has_zero else "a") as f:
-        gp = f["particles"]
-        T = np.asarray(gp["T"][()], dtype=np.float64)
-        n_save, n = gp["x"].shape
-        if "paraview" not in f:
-            g = f.create_group("paraview")
-            g.attrs["description"] = "helpers of the XDMF description (see vesph_jax.paraview)"
-        g = f["paraview"]
-        if "zero" not in g:
-            g.create_dataset("zero", data=np.zeros(n, dtype=gp["x"].dtype))
-        zero = g["zero"]
-        fields = {
-            name: (gp[name].shape, gp[name].dtype)
-            for name in gp
-            if isinstance(gp[name], h5py.Dataset) and gp[name].shape == (n_save, n)
-        }
-        id_info = (gp["id"].shape, gp["id"].dtype) if "id" in gp else None
-        zinfo = (zero.shape, zero.dtype)
+    if h5file is None:
+        with h5py.File(h5_path, "r") as f:
+            has_zero = "paraview" in f and "zero" in f["paraview"]
+        opened = h5py.File(h5_path, "r" if has_zero else "a")
+    else:
+        opened = contextlib.nullcontext(h5file)
+    with opened as f:
+        info = _describe(f)
+    return _write(h5_path, xdmf_path, *info)
+
+
+def _describe(f):
+    """(T, n_save, n, fields, id_info, zinfo) of an open run file; adds /paraview/zero."""
+    import h5py
+    import numpy as np
+
+    gp = f["particles"]
+    T = np.asarray(gp["T"][()], dtype=np.float64)
+    n_save, n = gp["x"].shape
+    if "paraview" not in f:
+        g = f.create_group("paraview")
+        g.attrs["description"] = "helpers of the XDMF description (see vesph_jax.paraview)"
+    g = f["paraview"]
+    if "zero" not in g:
+        g.create_dataset("zero", data=np.zeros(n, dtype=gp["x"].dtype))
+    zero = g["zero"]
+    fields = {
+        name: (gp[name].shape, gp[name].dtype)
+        for name in gp
+        if isinstance(gp[name], h5py.Dataset) and gp[name].shape == (n_save, n)
+    }
+    id_info = (gp["id"].shape, gp["id"].dtype) if "id" in gp else None
+    zinfo = (zero.shape, zero.dtype)
+    return T, n_save, n, fields, id_info, zinfo
+
+
+def _write(h5_path, xdmf_path, T, n_save, n, fields, id_info, zinfo) -> str:
     rel = os.path.relpath(os.path.abspath(h5_path), os.path.dirname(os.path.abspath(xdmf_path)))
     h5name = rel.replace(os.sep, "/")
     out = [
