@@ -7,7 +7,8 @@ import h5py
 import numpy as np
 import pytest
 
-vtk_xdmf = pytest.importorskip("vtkmodules.vtkIOXdmf2", reason="the vtk wheel (test extra)")
+# the vtk wheel is in the `test` extra: a missing reader fails the suite instead of skipping it
+import vtkmodules.vtkIOXdmf2 as vtk_xdmf
 
 
 def test_vtk_reads_every_time_step_and_field(tiny_run_file):
