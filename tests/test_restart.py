@@ -106,6 +106,7 @@ def test_killed_run_is_readable_and_resumable(tmp_path, tiny_run_file):
 
     # the run in progress can be looked at; its plot (which needs the diagnostics) is refused
     assert main(["shapes", str(partial), "--times", "0,0.2", "--out", str(tmp_path / "s.png")]) == 0
+    assert main(["animate", str(partial), "--out", str(tmp_path / "a.gif")]) == 0
     assert main(["plot", str(partial), "--out", str(tmp_path / "p.png")]) == 2
     assert main(["run", "--resume", str(out), "--t-end", "4"]) == 2  # stored configuration
     assert main(["run", "--resume", str(out), "--no-png", "--quiet"]) == 0
