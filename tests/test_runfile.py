@@ -132,7 +132,7 @@ def test_sweep_and_fit_files_take_their_own_flags(tmp_path):
     f = tmp_path / "fit.toml"
     f.write_text('observed = "obs.h5"\ninit = 0.5\nparam = "wi"\n')
     args = _apply_config(parser, ["fit", "--config", str(f)], str(f), parser.fit_parser)
-    assert (args.observed, args.init, args.param) == ("obs.h5", "0.5", "wi")  # as --init 0.5
+    assert (args.observed, args.init, args.param) == ("obs.h5", [0.5], "wi")  # as --init 0.5
 
 
 def test_file_values_with_a_leading_minus_and_a_fit_file_with_observed(tmp_path, capsys):
@@ -140,7 +140,7 @@ def test_file_values_with_a_leading_minus_and_a_fit_file_with_observed(tmp_path,
     f = tmp_path / "fit.toml"
     f.write_text('observed = "-obs.h5"\ninit = "-1e-3"\nt-min = -1e-5\n')
     args = _apply_config(parser, ["fit", "--config", str(f)], str(f), parser.fit_parser)
-    assert (args.observed, args.init, args.t_min) == ("-obs.h5", "-1e-3", -1e-5)
+    assert (args.observed, args.init, args.t_min) == ("-obs.h5", [-1e-3], -1e-5)
     # `observed` from the file satisfies the fit's required input: the error is the missing file
     f.write_text('observed = "missing.h5"\n')
     assert main(["fit", "--config", str(f)]) == 2

@@ -22,6 +22,7 @@ import textwrap
 import time
 
 from . import __version__
+from .paraview import xdmf_path_of
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 
@@ -243,6 +244,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ft.add_argument(
         "--init",
+        type=_float_list,
         default="0.3",
         help="start value(s), comma-separated in the order of --param (default: 0.3)",
     )
@@ -271,7 +273,10 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--out", default=None, help="PNG path (default: RUN with suffix .png)")
     _add_field_flag(pl, "colour of the snapshots")
     pl.add_argument(
-        "--times", default=None, help="comma-separated snapshot times T (default: 4 spread out)"
+        "--times",
+        type=_float_list,
+        default=None,
+        help="comma-separated snapshot times T (default: 4 spread out)",
     )
     sh = subs.add_parser(
         "shapes",
@@ -283,6 +288,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_field_flag(sh, "colour of the particles")
     sh.add_argument(
         "--times",
+        type=_float_list,
         default=None,
         help="comma-separated times T (default: the paper's 1.5,2.55,3.85,5 when every run "
         "reaches T = 5)",
@@ -550,7 +556,7 @@ def format_summary(res, out: str, png: str | None) -> str:
     else:
         lines.append("  warnings         none")
     lines.append(f"  output           {out}")
-    lines.append(f"  paraview         {os.path.splitext(out)[0] + '.xdmf'}")
+    lines.append(f"  paraview         {xdmf_path_of(out)}")
     if png:
         lines.append(f"  plot             {png}")
     return "\n".join(lines)
@@ -583,22 +589,12 @@ def _flag_table(sub) -> dict:
             typ = (float, list, str)  # a number, a list of numbers, or "0.5,1,2"
         elif a.type is _dt_arg:
             typ = (str, float)
-        elif isinstance(a.default, str) and _is_number_list(a.default):
-            typ = (float, list, str)  # a comma-list string flag such as fit's --init
         else:
             typ = str
         # the first long name only: `--stress` is the older `--field` (runfile.KEY_ALIASES)
         # and `--no-shifting` is `shifting = false`
         table[names[0]] = typ
     return table
-
-
-def _is_number_list(text: str) -> bool:
-    try:
-        _float_list(text)
-    except (ValueError, argparse.ArgumentTypeError):
-        return False
-    return True
 
 
 def _flag_tokens(sub, flags: dict) -> list[str]:
@@ -755,7 +751,7 @@ def _finish_run(res, args, argv, out, png, partial: str | None = None) -> int:
         print(f"vesph: error: could not write {out!r}: {e}", file=sys.stderr)
         return EXIT_FAILED
     if partial is not None and os.path.abspath(partial) != os.path.abspath(out):
-        for leftover in (partial, os.path.splitext(partial)[0] + ".xdmf"):
+        for leftover in (partial, xdmf_path_of(partial)):
             try:
                 os.remove(leftover)
             except FileNotFoundError:
@@ -855,10 +851,7 @@ def fit_from_args(args):
     valid = ("wi", "beta")
     if not params or len(set(params)) != len(params) or not set(params) <= set(valid):
         raise UsageError(f"--param must name distinct items of {valid}, got {args.param!r}")
-    try:
-        init = [float(v) for v in args.init.split(",")]
-    except ValueError:
-        raise UsageError(f"--init expects comma-separated numbers, got {args.init!r}") from None
+    init = list(args.init)  # `_float_list`
     if len(init) != len(params):
         raise UsageError(f"--init gives {len(init)} value(s) for {len(params)} --param item(s)")
     for p, v in zip(params, init, strict=True):
@@ -955,15 +948,6 @@ def _check_run_file(path: str) -> None:
         raise UsageError(f"{path!r} is not an HDF5 file: {e}") from None
 
 
-def _parse_times(text: str | None):
-    if not text:
-        return None
-    try:
-        return [float(t) for t in text.split(",")]
-    except ValueError:
-        raise UsageError(f"--times expects comma-separated numbers, got {text!r}") from None
-
-
 def cmd_picture(args) -> int:
     """`vesph plot RUN.h5`, `vesph shapes RUN.h5 [RUN2.h5 ...]` and `vesph animate RUN.h5`."""
     runs = args.runs if args.command == "shapes" else [args.run]
@@ -975,12 +959,11 @@ def cmd_picture(args) -> int:
 
         default = stem + (".png" if args.command == "plot" else "-shapes.png")
         out = _check_output(args.out or default, "--out")
-        times = _parse_times(args.times)
         try:
             if args.command == "plot":
-                plot_run(args.run, out, field=args.field, times=times)
+                plot_run(args.run, out, field=args.field, times=args.times)
             else:
-                plot_shapes(runs, out, times=times, field=args.field)
+                plot_shapes(runs, out, times=args.times, field=args.field)
         except ValueError as e:  # a snapshot time outside the run; plot of a run in progress
             raise UsageError(str(e)) from None
     else:

@@ -318,8 +318,6 @@ def run_drop(
         st_start = ParticleState(**arrays)
         mon = Monitor(**{k: jnp.asarray(v) for k, v in rst["monitor"].items()})
         resume_arg = (st_start, mon, rst["saves_done"])
-        if rst.get("list_capacity") is not None:
-            resume_arg += (rst["list_capacity"],)
     writer = None
     on_chunk = on_start = None
     # with mirror symmetry the run holds one half; files, diagnostics and plots see the whole
@@ -360,6 +358,7 @@ def run_drop(
             chunk_saves=max(1, opts.chunk_steps // nsp) if opts.chunk_steps else None,
             progress=progress,
             resume=resume_arg,
+            capacity=None if rst is None else rst["list_capacity"],
             on_chunk=on_chunk,
             on_start=on_start,
         )

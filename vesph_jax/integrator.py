@@ -282,7 +282,8 @@ def shift(st: ParticleState, rates: Rates, prm: FluidParams, cfg: SolverConfig, 
 
     δr = −A h |v| Δt ∇C (interior), −A h |v| Δt (I − n⊗n) ∇C at the surface and in the band,
     |δr| ≤ shift_cap Δx; then φ ← φ + δr·∇φ for v, ρ, τ (spec §4). ∇C and n are this step's
-    pass 1's (at x^{n+½} with `time_scheme="midpoint"`, at x^{n+1} with "end"); |v| is |v^{n+1}| or |v^{n+1} − v̄| (`shift_velocity`). ∇v is the pass-1
+    pass 1's (at x^{n+½} with `time_scheme="midpoint"`, at x^{n+1} with "end"); |v| is
+    |v^{n+1}| or |v^{n+1} − v̄| (`shift_velocity`). ∇v is the pass-1
     velocity gradient k (of v^{n+½}, B-corrected when `gradient_correction` is on); ∇ρ and ∇τ are
     the uncorrected pass-2 sums of ρ^{n+1} and τ^{n+1}.
     """
@@ -764,6 +765,7 @@ class Simulator:
         progress: Callable[[int, int, float], None] | None = None,
         max_reallocations: int = 8,
         resume: tuple | None = None,
+        capacity: dict | None = None,
         on_chunk: Callable | None = None,
         on_start: Callable | None = None,
     ) -> RunResult:
@@ -772,16 +774,16 @@ class Simulator:
         The neighbour list is rebuilt from the positions at the start of every chunk, so a run
         resumed from a chunk boundary repeats the uninterrupted one. `resume = (state, monitor,
         saves_done)` continues from a chunk-end state (already initialised) with its monitor;
-        the result then holds that state and the remaining saves; a fourth item, the
-        `list_capacity` of the interrupted run's list (with the `extra` capacity its
-        reallocations had reached), makes the resumed run allocate a list of
-        the same static capacities (`allocate_like`), so it runs the same compiled program and
-        repeats the uninterrupted run to round-off (without it the capacities follow from the
-        resumed state, and a run resumed after the impact departs from the uninterrupted one at
-        the 1e-3 level, as round-off grows there). `on_chunk(state, monitor, mons, snaps,
+        the result then holds that state and the remaining saves. `capacity`, the
+        `list_capacity` of the interrupted run's list with the `extra` capacity its
+        reallocations had reached, makes the run allocate a list of the same static capacities
+        (`allocate_like`), so a resumed run runs the same compiled program and repeats the
+        uninterrupted run to round-off (without it the capacities follow from the resumed
+        state, and a run resumed after the impact departs from the uninterrupted one at the
+        1e-3 level, as round-off grows there). `on_chunk(state, monitor, mons, snaps,
         saves_done, capacity)` is called after each finished chunk (e.g. to write a restart
-        file) with the list's `list_capacity` and `extra`, before `progress`; `on_start(state)` once with the
-        initialised start state (not on resume).
+        file) with the list's `list_capacity` and `extra`, before `progress`; `on_start(state)`
+        once with the initialised start state (not on resume).
         """
         cfg = self.cfg
         dtype = st0.x.dtype
@@ -790,9 +792,8 @@ class Simulator:
             chunk_saves = _pick_chunk(n_saves, steps_per_save)
         timing = {"compile": 0.0, "run": 0.0, "allocate": 0.0}
         t0 = time.perf_counter()
-        stored = resume[3] if resume is not None and len(resume) > 3 else None
-        nbrs = self.allocate(st0) if stored is None else self.allocate_like(st0, stored)
-        extra = 0 if stored is None else int(stored.get("extra", 0))
+        nbrs = self.allocate(st0) if capacity is None else self.allocate_like(st0, capacity)
+        extra = 0 if capacity is None else int(capacity.get("extra", 0))
         timing["allocate"] += time.perf_counter() - t0
         dt_a = jnp.asarray(dt, dtype)
         vb = jnp.asarray(v_bound, dtype)
@@ -808,7 +809,7 @@ class Simulator:
             if on_start is not None:
                 on_start(st)
         else:
-            st, mon, done = resume[:3]
+            st, mon, done = resume
         first = st  # the saved t0 snapshot: initialised, so it holds the surface flags
         start_done = done
         snaps_all: list = []

@@ -413,9 +413,9 @@ class ProgressFile:
     ``/series/spread``, ``/series/height``, ``/monitor/<name>``, and in ``/restart`` everything a
     run needs to go on from the last chunk end: every particle's state (fluid and wall), the
     monitor, the saves done, the step, t, Δt, the steps per save, and the neighbour list's
-    static capacities (attributes ``list_max_occupancy``, ``list_cell_capacity``, ``list_extra``; the list itself
-    is rebuilt from the positions at every chunk start, so its arrays need not be stored). The root attribute
-    ``status`` is "running"; the finished run replaces the file atomically (`write_run`). An
+    static capacities (attributes ``list_max_occupancy``, ``list_cell_capacity``,
+    ``list_extra``; the list itself is rebuilt from the positions at every chunk start, so its
+    arrays need not be stored). The root attribute ``status`` is "running"; the finished run replaces the file atomically (`write_run`). An
     interrupted run (Ctrl-C, kill) leaves this file readable with every finished chunk, and
     `vesph run --resume FILE` goes on from it. After every chunk the XDMF description of the
     saves so far is rewritten next to it (`paraview.write_xdmf`), so ParaView opens it too.

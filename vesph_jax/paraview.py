@@ -53,6 +53,11 @@ def _row(h5name: str, path: str, k: int, shape, dtype) -> str:
     )
 
 
+def xdmf_path_of(h5_path: str) -> str:
+    """The XDMF file written next to a run file: `run.h5` → `run.xdmf`."""
+    return os.path.splitext(os.fspath(h5_path))[0] + ".xdmf"
+
+
 def write_xdmf(h5_path: str, xdmf_path: str | None = None, *, h5file=None) -> str:
     """Write the XDMF description of the run file `h5_path`; returns the XDMF path.
 
@@ -66,7 +71,7 @@ def write_xdmf(h5_path: str, xdmf_path: str | None = None, *, h5file=None) -> st
 
     h5_path = os.fspath(h5_path)
     if xdmf_path is None:
-        xdmf_path = os.path.splitext(h5_path)[0] + ".xdmf"
+        xdmf_path = xdmf_path_of(h5_path)
     if h5file is None:
         with h5py.File(h5_path, "r") as f:
             has_zero = "paraview" in f and "zero" in f["paraview"]
@@ -151,4 +156,4 @@ def _write(h5_path, xdmf_path, T, n_save, n, fields, id_info, zinfo) -> str:
     return xdmf_path
 
 
-__all__ = ["write_xdmf"]
+__all__ = ["write_xdmf", "xdmf_path_of"]

@@ -93,31 +93,37 @@ def literature_h_max(re: float, wi: float, beta: float):
     return False
 
 
-def _snapshot_indices(T: np.ndarray, times, n: int = 4) -> list[int]:
-    """Indices of the saved times nearest to `times` (default: `n` spread over the run), in
-    order and without duplicates. A time more than one save interval outside the saved range
-    is an error (the nearest snapshot would be a different stage of the impact)."""
-    if times is None:
-        times = np.linspace(T[0], T[-1], min(n, T.size))
+def _nearest_saves(T: np.ndarray, times) -> list[int]:
+    """Index of the saved time nearest to each of `times`. A time more than one save interval
+    outside the saved range is an error (the nearest snapshot would be a different stage of
+    the impact)."""
     step = float(np.median(np.diff(T))) if T.size > 1 else 0.0
-    out: list[int] = []
+    out = []
     for t in times:
         t = float(t)
         if not math.isfinite(t) or t < T[0] - step or t > T[-1] + step:
             raise ValueError(
                 f"snapshot time T = {t:g} is outside the saved times [{T[0]:g}, {T[-1]:g}]"
             )
-        i = int(np.argmin(np.abs(T - t)))
-        if i not in out:
-            out.append(i)
+        out.append(int(np.argmin(np.abs(T - t))))
     return out
 
 
-def _field_values(par: dict, field: str) -> np.ndarray:
+def _snapshot_indices(T: np.ndarray, times, n: int = 4) -> list[int]:
+    """`_nearest_saves` of `times` (default: `n` spread over the run), in order and without
+    duplicates."""
+    if times is None:
+        times = np.linspace(T[0], T[-1], min(n, T.size))
+    return list(dict.fromkeys(_nearest_saves(T, times)))
+
+
+def _field_values(par, field: str) -> np.ndarray:
+    """[n_save, n] values of `field` from the particle arrays `par` (a dict, or a run file's
+    /particles group)."""
     if field not in FIELD_LABELS:
         raise ValueError(f"field must be one of {COLOUR_FIELDS}, got {field!r}")
     if field == "speed":
-        return np.hypot(par["vx"], par["vy"])
+        return np.hypot(np.asarray(par["vx"]), np.asarray(par["vy"]))
     return np.asarray(par[field])
 
 
@@ -397,9 +403,8 @@ def plot_shapes(h5_paths, png_path, times=None, field: str = "txx", dpi: int = 1
             else np.linspace(min(float(r["T"][0]) for r in rows), t_last, 4)
         )
     times = [float(t) for t in times]
-    for r in rows:
-        r["snaps"] = [int(np.argmin(np.abs(r["T"] - t))) for t in times]
-        _snapshot_indices(r["T"], times)  # range check
+    for r in rows:  # every row has a column per time (no de-duplication): the panels align
+        r["snaps"] = _nearest_saves(r["T"], times)
     xs = np.concatenate([r["x"][k][np.isfinite(r["x"][k])] for r in rows for k in r["snaps"]])
     ys = np.concatenate([r["y"][k][np.isfinite(r["y"][k])] for r in rows for k in r["snaps"]])
     vs = np.concatenate([r["val"][k][np.isfinite(r["val"][k])] for r in rows for k in r["snaps"]])
@@ -486,12 +491,6 @@ def plot_sweep(h5_path, png_path) -> str:
     return str(png_path)
 
 
-def _colour_values(f, name: str):
-    if name == "speed":
-        return np.hypot(f["particles/vx"][()], f["particles/vy"][()])
-    return f["particles"][name][()]
-
-
 def animate_run(h5_path, out_path, field: str = "txx", fps: int = 12, dpi: int = 90) -> str:
     """Animation of a run file's particles coloured by `field` (one of `COLOUR_FIELDS`).
 
@@ -517,7 +516,7 @@ def animate_run(h5_path, out_path, field: str = "txx", fps: int = 12, dpi: int =
         T = f["particles/T"][()]
         x = f["particles/x"][()]
         y = f["particles/y"][()]
-        val = _colour_values(f, field)
+        val = _field_values(f["particles"], field)
         d0 = float(f.attrs["d0"]) if "d0" in f.attrs else 1.0
     x, y = x / d0, y / d0
     finite = np.isfinite(val)

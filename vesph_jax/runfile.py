@@ -18,7 +18,8 @@
 `vesph run --config run.toml` reads it; flags given on the command line override the file. An
 unknown key is an error with a did-you-mean; the CLI passes the values on as flags, so argparse
 checks their types and choices. `vesph sweep --config` and `vesph fit --config` read files whose
-top-level keys are their own flags (`parse_text(..., flag_keys=...)`, from `cli._flag_table`). Every run writes its *resolved* configuration (every
+top-level keys are their own flags (`parse_text(..., flag_keys=...)`, from `cli._flag_table`).
+Every run writes its *resolved* configuration (every
 flag and every scene, solver and run choice, defaults included) as TOML into the HDF5 file
 (root attribute `config_toml`), and `vesph run --config RUN.h5` reloads it: the same options,
 hence the same run, even if a later version changes a default.
