@@ -1,19 +1,31 @@
 """Start-up planar Poiseuille flow in the periodic SPH channel: convergence against the series.
 
     python benchmarks/channel_convergence.py [--res 10,20,40,80] [--newtonian-res 10,20,40]
-        [--viscous-eta2 0] [--out benchmarks/results/channel_convergence]
+        [--gradient-correction true|false] [--viscous-eta2 0]
+        [--out benchmarks/results/channel_convergence]
 
-Cases (L = 10 mm, ρ = 1000 kg/m³, η₀ = 1 Pa·s, F = 1.2 m/s², c = 1 m/s, float64, t ≤ 10 λ₁ of
-the first case, 100 saves):
+Cases (L = 10 mm, ρ = 1000 kg/m³, η₀ = 1 Pa·s, F = 1.2 m/s², c = 1 m/s, float64, each to
+t = 10 λ₁ of its own λ₁ (the Newtonian case to 10 λ₁ of the first case, ν t/L² = 2.5: steady),
+a save every 0.1 λ₁ of the first case):
 
 * `oldroyd_b_E0.25`: E = η₀λ₁/(ρL²) = 0.25, β = 1/9 (physics-spec §8; Waters & King 1970);
-* `oldroyd_b_E1_beta0.05`: E = 1, β = 0.05 (strongly elastic);
+* `oldroyd_b_E0.5_beta0.1`: E = 0.5, β = 0.1 (strongly elastic, the edge of issue 3's range);
+* `oldroyd_b_E1_beta0.05`: E = 1, β = 0.05 (more elastic);
 * `newtonian`: λ₁ = 0, β = 1 (Morris et al. 1997, eq. 22).
 
 For every case and L/Δx: the centreline error max_t |u_c − u_series(y_c, t)| / ū∞ (the two
 particle rows next to y = L/2, each against the series at its own y), the profile error
 max_t max_i |u_i − u_series(y_i, t)| / ū∞, the error history, and the observed order
-p = log2(e(L/Δx) / e(2 L/Δx)). Writes PREFIX.json and PREFIX.png.
+p = log2(e(L/Δx) / e(2 L/Δx)), and the closest fluid–fluid pair over the run (the solver's
+monitor): a run whose pairs come closer than 0.5 Δx is marked `clustered` (a particle
+instability, not an accuracy result). Runs already in PREFIX.json with the same case, L/Δx
+and options are kept (`--cases` picks cases). Writes PREFIX.json and PREFIX.png.
+
+`--gradient-correction` sets `SolverConfig.gradient_correction` (the velocity gradient k B of
+Bonet & Lok 1999 in the constitutive law; default: the channel scene's own, `PeriodicLayer`,
+which switches it on). Without it the lattice moment of the kernel gradient (1.0067 at
+h = 1.5 Δx, physics-spec §2) stiffens the polymer and the Oldroyd-B error stops falling at
+2–4 % (`results/README.md`, sessions 5, 9 and 11).
 """
 
 from __future__ import annotations
@@ -47,9 +59,17 @@ UBAR = F * L * L / (12 * NU)
 LAM_REF = 0.25 * RHO * L * L / ETA0  # λ₁ of E = 0.25: the time unit of every case
 CASES = {
     "oldroyd_b_E0.25": dict(E=0.25, beta=1 / 9),
+    "oldroyd_b_E0.5_beta0.1": dict(E=0.5, beta=0.1),
     "oldroyd_b_E1_beta0.05": dict(E=1.0, beta=0.05),
     "newtonian": dict(E=0.0, beta=1.0),
 }
+CLUSTER = 0.5  # min fluid-fluid pair distance / Δx below which a run counts as clustered
+SAVE_EVERY = 0.1 * LAM_REF  # [s]
+
+
+def t_end_of(E):
+    """10 λ₁ of the case (10 λ₁ of the E = 0.25 case for the Newtonian limit) [s]."""
+    return 10 * (E if E > 0 else 0.25) * RHO * L * L / ETA0
 
 
 def series(y, t, E, beta):
@@ -58,7 +78,7 @@ def series(y, t, E, beta):
     return waters_king(y, t, F=F, L=L, nu0=NU, lam=E * RHO * L * L / ETA0, beta=beta)
 
 
-def run(nres, E, beta, n_saves=100, c=C, **cfg_options):
+def run(nres, E, beta, c=C, **cfg_options):
     dx = L / nres
     lam = E * RHO * L * L / ETA0
     lay = PeriodicLayer(dx=dx, width=L / 2, depth=L, c=c, eta=ETA0, top_wall=True, g=0.0)
@@ -67,13 +87,16 @@ def run(nres, E, beta, n_saves=100, c=C, **cfg_options):
     dt_max, active, _ = stable_dt(
         h=cfg.h, rho0=RHO, c=c, eta0=ETA0, beta=beta, lam=lam, g=0.0, v_bound=3 * UBAR
     )
-    t_end = 10 * LAM_REF
+    t_end = t_end_of(E)
+    n_saves = int(round(t_end / SAVE_EVERY))
     nsp, dt = steps_per_interval(t_end / n_saves, dt_max)
     sim = Simulator(cfg, st.n)
     t0 = time.perf_counter()
     res = sim.simulate(st, prm, dt=dt, steps_per_save=nsp, n_saves=n_saves, v_bound=3 * UBAR)
     wall = time.perf_counter() - t0
     f = res.fields
+    mp = np.asarray(res.monitor["min_pair"]) / dx
+    min_pair = float(mp.min())
     ec, ep = [], []
     for k in range(len(res.t)):
         y, u = f["y"][k], f["vx"][k]
@@ -84,6 +107,7 @@ def run(nres, E, beta, n_saves=100, c=C, **cfg_options):
     return {
         "L_over_dx": nres,
         "n_fluid": cfg.n_fluid,
+        "gradient_correction": cfg.gradient_correction,
         "dt": dt,
         "active_limit": active,
         "steps": nsp * n_saves,
@@ -94,6 +118,9 @@ def run(nres, E, beta, n_saves=100, c=C, **cfg_options):
         "profile_err": ep,
         "centre_err_max": max(ec),
         "profile_err_max": max(ep),
+        "min_pair_over_dx": min_pair,
+        "min_pair_over_dx_per_save": mp.tolist(),
+        "clustered": bool(min_pair < CLUSTER),
         "centre_u_over_ubar": [
             float(f["vx"][k][np.abs(f["y"][k] - L / 2) < 0.6 * dx].mean() / UBAR)
             for k in range(len(res.t))
@@ -112,24 +139,48 @@ def main():
         default=None,
         help="η²/h² of the Morris viscous term (SolverConfig.viscous_eta2; default: the solver's)",
     )
+    ap.add_argument(
+        "--gradient-correction",
+        choices=("true", "false"),
+        default=None,
+        help="corrected velocity gradient k B (SolverConfig.gradient_correction; default: the "
+        "channel scene's, true)",
+    )
+    ap.add_argument("--cases", default=",".join(CASES), help="comma-separated case names")
     ap.add_argument("--out", default="benchmarks/results/channel_convergence")
     a = ap.parse_args()
+    old = {}
+    if os.path.exists(a.out + ".json"):
+        with open(a.out + ".json") as fh:
+            old = json.load(fh)
     res_ob = [int(v) for v in a.res.split(",")]
     res_n = [int(v) for v in a.newtonian_res.split(",")]
     doc = {
         "command": "python " + " ".join(sys.argv),
         "machine": platform.processor() or platform.machine(),
-        "setup": dict(L=L, rho=RHO, eta0=ETA0, F=F, c=a.c, ubar=UBAR, t_end=10 * LAM_REF),
+        "setup": dict(L=L, rho=RHO, eta0=ETA0, F=F, c=a.c, ubar=UBAR, save_every=SAVE_EVERY),
         "viscous_eta2": a.viscous_eta2 if a.viscous_eta2 is not None else SolverConfig.viscous_eta2,
-        "cases": {},
+        "cases": dict(old.get("cases", {})),
     }
-    for name, case in CASES.items():
+    if old and (old["setup"] != doc["setup"] or old["viscous_eta2"] != doc["viscous_eta2"]):
+        raise SystemExit(f"{a.out}.json was made with another set-up; choose another --out")
+    for name in a.cases.split(","):
+        case = CASES[name]
         ress = res_n if name == "newtonian" else res_ob
         opts = {} if a.viscous_eta2 is None else {"viscous_eta2": a.viscous_eta2}
-        rows = [run(n, **case, c=a.c, **opts) for n in ress]
+        if a.gradient_correction is not None:
+            opts["gradient_correction"] = a.gradient_correction == "true"
+        kept = {
+            r["L_over_dx"]: r
+            for r in doc["cases"].get(name, {}).get("runs", [])
+            if a.gradient_correction is None
+            or r["gradient_correction"] == (a.gradient_correction == "true")
+        }
+        rows = [kept[n] if n in kept else run(n, **case, c=a.c, **opts) for n in ress]
         for r in rows:
             print(name, r["L_over_dx"], f"centre {r['centre_err_max']:.4f}",
-                  f"profile {r['profile_err_max']:.4f}", f"{r['wall_s']:.1f} s", flush=True)  # fmt: skip
+                  f"profile {r['profile_err_max']:.4f}", f"min pair {r.get('min_pair_over_dx', math.nan):.3f} dx",
+                  "CLUSTERED" if r.get("clustered") else "", f"{r['wall_s']:.1f} s", flush=True)  # fmt: skip
         order = {}
         for key in ("centre_err_max", "profile_err_max"):
             order[key] = [
@@ -141,20 +192,23 @@ def main():
         with open(a.out + ".json", "w") as fh:
             json.dump(doc, fh, indent=1)
 
+    doc["cases"] = {k: doc["cases"][k] for k in CASES if k in doc["cases"]}
+    with open(a.out + ".json", "w") as fh:
+        json.dump(doc, fh, indent=1)
+
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(2, 3, figsize=(14, 7))
+    fig, ax = plt.subplots(2, len(doc["cases"]), figsize=(4.7 * len(doc["cases"]), 7))
     for j, (name, c) in enumerate(doc["cases"].items()):
         for r in c["runs"]:
             t = np.array(r["t_over_lam_ref"])
-            ax[0, j].plot(t, r["centre_u_over_ubar"], label=f"L/dx = {r['L_over_dx']}")
-            ax[1, j].semilogy(
-                t[1:], np.maximum(r["centre_err"][1:], 1e-6), label=f"L/dx = {r['L_over_dx']}"
-            )
-        tt = np.linspace(0, 10 * LAM_REF, 400)
+            lab = f"L/dx = {r['L_over_dx']}" + (" (clustered)" if r.get("clustered") else "")
+            ax[0, j].plot(t, r["centre_u_over_ubar"], label=lab)
+            ax[1, j].semilogy(t[1:], np.maximum(r["centre_err"][1:], 1e-6), label=lab)
+        tt = np.linspace(0, t_end_of(c["params"]["E"]), 400)
         ax[0, j].plot(
             tt / LAM_REF,
             [series(L / 2, s, **c["params"]) / UBAR for s in tt],
@@ -163,6 +217,7 @@ def main():
         )
         ax[0, j].set_title(name)
         ax[0, j].set_ylabel("u_c / u_bar")
+        ax[0, j].set_xlabel("t / lambda (E = 0.25)")
         ax[1, j].axhline(0.02, color="0.5", ls=":", label="2 %")
         ax[1, j].set_ylabel("|u_c - series| / u_bar")
         ax[1, j].set_xlabel("t / lambda (E = 0.25)")

@@ -55,7 +55,7 @@ def test_newtonian_limit_of_series():
         np.testing.assert_allclose(a, b, atol=2e-4 * F * L * L / nu)
 
 
-def _channel(nres, lam, beta, n_saves=10, **cfg_options):
+def _channel(nres, lam, beta, n_saves=10, t_end=None, **cfg_options):
     L, eta0, rho, c = 0.01, 1.0, 1000.0, 1.0
     dx = L / nres
     F = 1.2
@@ -64,7 +64,8 @@ def _channel(nres, lam, beta, n_saves=10, **cfg_options):
     cfg, st = lay.build(jnp.float64, **cfg_options)
     prm = lay.params(jnp.float64, lam=lam, beta=beta, gx=F, gy=0.0)
     dt, _, _ = stable_dt(h=cfg.h, rho0=rho, c=c, eta0=eta0, beta=beta, lam=lam, g=0.0, v_bound=0.1)
-    t_end = 10 * lam if lam > 0 else 0.1
+    if t_end is None:
+        t_end = 10 * lam if lam > 0 else 0.1
     nsp = int(np.ceil(t_end / n_saves / dt))
     dt = t_end / n_saves / nsp
     res = Simulator(cfg, st.n).simulate(
@@ -73,25 +74,47 @@ def _channel(nres, lam, beta, n_saves=10, **cfg_options):
     return res, dict(F=F, L=L, nu0=eta0 / rho, dx=dx)
 
 
-@pytest.mark.slow
-def test_oldroyd_b_channel_centreline():
-    """E = 0.25, β = 1/9, L/Δx = 20: centreline within 4 % of ū∞ over t ≤ 10λ₁, 10 saves
-    (measured: max 3.25 % at t = 3λ₁; benchmarks/channel_convergence.py, with 100 saves, finds
-    3.8 % at L/Δx = 20 and 1.3 % at 40)."""
-    lam = 0.25 * 1000 * 0.01**2 / 1.0
-    res, p = _channel(20, lam, 1 / 9)
+def _centre_errors(res, p, lam, beta):
+    """Signed centreline error (u_c − u_series)/ū∞ at each save after the first; the two rows
+    next to y = L/2, each against the series at its own height."""
     ubar = p["F"] * p["L"] ** 2 / (12 * p["nu0"])
+    out = []
     for k in range(1, len(res.t)):
         y, u = res.fields["y"][k], res.fields["vx"][k]
         c = np.abs(y - p["L"] / 2) < 0.6 * p["dx"]
-        ref = waters_king(
-            p["L"] / 2, res.t[k], F=p["F"], L=p["L"], nu0=p["nu0"], lam=lam, beta=1 / 9
-        )
-        assert abs(u[c].mean() - ref) < 0.04 * ubar, (
-            res.t[k] / lam,
-            u[c].mean() / ubar,
-            ref / ubar,
-        )
+        ref = waters_king(y[c], res.t[k], F=p["F"], L=p["L"], nu0=p["nu0"], lam=lam, beta=beta)
+        out.append(float((u[c].mean() - np.mean(ref)) / ubar))
+    return np.array(out)
+
+
+@pytest.mark.slow
+def test_oldroyd_b_channel_centreline():
+    """E = 0.25, β = 1/9, L/Δx = 40, the channel's corrected velocity gradient: centreline within
+    2.5 % of ū∞ of the Waters–King series at 10 saves over t ≤ 10λ₁, through the overshoot to
+    the steady state (measured: max 1.53 % at t = 3λ₁; benchmarks/channel_convergence.py, with
+    a save every 0.1λ₁, finds 1.6 % at L/Δx = 40)."""
+    lam = 0.25 * 1000 * 0.01**2 / 1.0
+    res, p = _channel(40, lam, 1 / 9)
+    err = _centre_errors(res, p, lam, 1 / 9)
+    assert np.max(np.abs(err)) < 0.025, err
+
+
+@pytest.mark.slow
+def test_channel_corrected_gradient_removes_lattice_bias():
+    """E = 0.25, β = 1/9, L/Δx = 80, saves at t = 0.5, 1, 1.5, 2 λ₁ (the overshoot's fall).
+
+    The uncorrected velocity gradient carries the lattice moment of the kernel gradient (1.0067 at
+    h = 1.5Δx, physics-spec §2) into the polymer stress, and its error at t = 2λ₁ grows with
+    refinement (−1.0 / −2.0 % of ū∞ at L/Δx = 40 / 80, benchmarks/results/README.md session 5);
+    with k B (Bonet & Lok 1999, the channel's default) the error converges. Measured here:
+    corrected max 0.46 %, uncorrected −2.02 % at 2λ₁. The tolerances separate the two."""
+    lam = 0.25 * 1000 * 0.01**2 / 1.0
+    res, p = _channel(80, lam, 1 / 9, n_saves=4, t_end=2 * lam)
+    corrected = _centre_errors(res, p, lam, 1 / 9)
+    assert np.max(np.abs(corrected)) < 0.01, corrected
+    res, p = _channel(80, lam, 1 / 9, n_saves=4, t_end=2 * lam, gradient_correction=False)
+    plain = _centre_errors(res, p, lam, 1 / 9)
+    assert plain[-1] < -0.015, plain
 
 
 @pytest.mark.slow

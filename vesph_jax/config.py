@@ -79,7 +79,13 @@ class SolverConfig:
         wall_continuity: velocity of a wall neighbour in the continuity equation: "ghost" (v_g,
             spec §3 [choice]) or "wall" (the wall's own velocity, as in Adami et al. 2012).
         gradient_correction: use the kernel-gradient-corrected velocity gradient k B in the
-            constitutive law (`equations.correct_velocity_gradient`).
+            constitutive law (`equations.correct_velocity_gradient`; Bonet & Lok 1999). The
+            uncorrected k carries the lattice moment of the kernel gradient (1.0067 I at
+            h = 1.5Δx, spec §2) into τ_p at every resolution: the start-up Oldroyd-B channel
+            then stops converging at 2–4 % of ū∞, while with k B it falls below 1 %
+            (`benchmarks/channel_convergence.py`, benchmarks/results/README.md session 11).
+            The periodic channel (`PeriodicLayer` with `top_wall`) switches it on; the drop
+            keeps it off [choice: off], see the README's method page.
         artificial_viscosity: α of Monaghan (1992)'s artificial viscosity (0: off) [choice].
         wall_suction: allow negative extrapolated wall pressure (Adami et al. 2012 as is);
             False clamps p_w ≥ 0 so that the fluid can leave the wall [choice].

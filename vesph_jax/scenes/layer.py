@@ -2,7 +2,8 @@
 and the periodic channel between two walls (start-up Poiseuille flow).
 
 Both are confined in x (periodic) and need no free-surface detection: the layer's top is free but
-at rest, so neither detection nor shifting is switched on.
+at rest, so neither detection nor shifting is switched on. The channel uses the corrected
+velocity gradient (`SolverConfig.gradient_correction`), see `PeriodicLayer.build`.
 """
 
 from __future__ import annotations
@@ -65,6 +66,13 @@ class PeriodicLayer:
             + (0 if self.top_wall else 0.5 * self.depth)
         )
         opts = dict(free_surface=False, shifting=False)
+        if self.top_wall:
+            # Confined flow, full kernel support everywhere: the corrected velocity gradient
+            # k B (Bonet & Lok 1999) removes the lattice moment of the kernel gradient (1.0067 at
+            # h = 1.5Δx, spec §2) that otherwise stiffens the polymer and holds the start-up
+            # Oldroyd-B error at 2-4 % of ū∞ under refinement (benchmarks/results/README.md,
+            # session 11). The drop keeps the uncorrected k (its default), see SolverConfig.
+            opts["gradient_correction"] = True
         opts.update(cfg_options)
         cfg = SolverConfig(
             dx=dx,
