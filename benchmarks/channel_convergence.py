@@ -10,7 +10,10 @@ a save every 0.1 λ₁ of the first case):
 
 * `oldroyd_b_E0.25`: E = η₀λ₁/(ρL²) = 0.25, β = 1/9 (physics-spec §8; Waters & King 1970);
 * `oldroyd_b_E0.5_beta0.1`: E = 0.5, β = 0.1 (strongly elastic, the edge of issue 3's range);
-* `oldroyd_b_E1_beta0.05`: E = 1, β = 0.05 (more elastic);
+* `oldroyd_b_E1_beta0.05`: E = 1, β = 0.05 (more elastic; it clusters at the walls after
+  ≈ 6.5 λ₁, a tensile instability: τ_xx ≫ p at c = 1 m/s);
+* `oldroyd_b_E1_beta0.05_pb10`: the same with a background pressure of 10 Pa
+  (`SolverConfig.background_pressure`), which keeps σ_xx compressive;
 * `newtonian`: λ₁ = 0, β = 1 (Morris et al. 1997, eq. 22).
 
 For every case and L/Δx: the centreline error max_t |u_c − u_series(y_c, t)| / ū∞ (the two
@@ -61,8 +64,11 @@ CASES = {
     "oldroyd_b_E0.25": dict(E=0.25, beta=1 / 9),
     "oldroyd_b_E0.5_beta0.1": dict(E=0.5, beta=0.1),
     "oldroyd_b_E1_beta0.05": dict(E=1.0, beta=0.05),
+    "oldroyd_b_E1_beta0.05_pb10": dict(E=1.0, beta=0.05),
     "newtonian": dict(E=0.0, beta=1.0),
 }
+#: solver options of a case (beyond the channel scene's defaults)
+CASE_SOLVER = {"oldroyd_b_E1_beta0.05_pb10": {"background_pressure": 10.0}}
 CLUSTER = 0.5  # min fluid-fluid pair distance / Δx below which a run counts as clustered
 SAVE_EVERY = 0.1 * LAM_REF  # [s]
 
@@ -176,6 +182,7 @@ def main():
             if a.gradient_correction is None
             or r["gradient_correction"] == (a.gradient_correction == "true")
         }
+        opts.update(CASE_SOLVER.get(name, {}))
         rows = [kept[n] if n in kept else run(n, **case, c=a.c, **opts) for n in ress]
         for r in rows:
             print(name, r["L_over_dx"], f"centre {r['centre_err_max']:.4f}",
@@ -187,7 +194,12 @@ def main():
                 math.log(rows[i][key] / rows[i + 1][key]) / math.log(ress[i + 1] / ress[i])
                 for i in range(len(rows) - 1)
             ]
-        doc["cases"][name] = {"params": case, "runs": rows, "observed_order": order}
+        doc["cases"][name] = {
+            "params": case,
+            "solver": CASE_SOLVER.get(name, {}),
+            "runs": rows,
+            "observed_order": order,
+        }
         print(name, "order", order, flush=True)
         with open(a.out + ".json", "w") as fh:
             json.dump(doc, fh, indent=1)

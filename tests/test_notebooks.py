@@ -14,7 +14,7 @@ NOTEBOOKS = sorted((pathlib.Path(__file__).resolve().parents[1] / "notebooks").g
 COARSE = {
     "VESPH_NB_DX": "1e-3",
     "VESPH_NB_T_END": "1.6",
-    "VESPH_NB_NRES": "20",
+    "VESPH_NB_NRES": "40",
     "MPLBACKEND": "Agg",
 }
 # per notebook: the fit's twin observation needs only the impact and the spreading (T ≤ 0.8
@@ -54,7 +54,9 @@ def test_notebook_executes(path, tmp_path, monkeypatch):
             raise AssertionError(f"{path.name}: cell {k} failed: {e!r}") from e
     plt.close("all")
     if path.stem == "validation":
-        assert ns["err"] < 0.04  # L/dx = 20: within 4 % of u_bar of the series (measured 3.4 %)
+        # L/dx = 40, the channel's corrected velocity gradient: within 2.5 % of u_bar of the
+        # series at the notebook's 20 saves (measured 1.53 %; channel_convergence.py: 1.6 %)
+        assert ns["err"] < 0.025
         assert abs(float(ns["txy"][0]) - ns["exact"]) < 1e-6 * abs(ns["exact"])
     if path.stem == "sweep":
         assert os.path.exists(tmp_path / "sweep.h5") and ns["res"].spread.shape[0] == 3

@@ -55,10 +55,9 @@ def test_newtonian_limit_of_series():
         np.testing.assert_allclose(a, b, atol=2e-4 * F * L * L / nu)
 
 
-def _channel(nres, lam, beta, n_saves=10, t_end=None, **cfg_options):
+def _channel(nres, lam, beta, n_saves=10, t_end=None, F=1.2, **cfg_options):
     L, eta0, rho, c = 0.01, 1.0, 1000.0, 1.0
     dx = L / nres
-    F = 1.2
     # width ≥ 3 cell-list cells: jax-md's no-cell-list path warns (int64→int32 scatter) under x64
     lay = PeriodicLayer(dx=dx, width=12 * dx, depth=L, c=c, eta=eta0, top_wall=True, g=0.0)
     cfg, st = lay.build(jnp.float64, **cfg_options)
@@ -132,3 +131,29 @@ def test_newtonian_channel_viscosity_unbiased():
         ref = newtonian_poiseuille(y[c], res.t[k], F=p["F"], L=p["L"], nu=p["nu0"])
         err = abs(u[c].mean() - np.mean(ref)) / ubar
         assert err < 0.006, (res.t[k], err)
+
+
+def test_background_pressure_exerts_no_force_on_the_lattice():
+    """A constant background pressure p_b = 10 Pa in the closed channel at rest (F = 0): on the
+    lattice of fluid and wall particles Σ_j ∇_i W_ij = 0, so the symmetric SPH pressure force of a
+    constant p_b vanishes (the continuum's ∇p_b = 0). 56 steps, float64: every velocity stays at
+    round-off and the density stays ρ₀ (the equation of state has no p_b)."""
+    lam = 0.25 * 1000 * 0.01**2
+    res, _ = _channel(20, lam, 0.05, n_saves=2, t_end=56 * 1.7e-4, F=0.0, background_pressure=10.0)
+    assert res.n_steps >= 40
+    for k in range(len(res.t)):
+        speed = np.hypot(res.fields["vx"][k], res.fields["vy"][k])
+        assert speed.max() < 1e-12, (k, speed.max())  # [m/s]; p_b/ρ₀ over 1 Δx ~ 20 m/s²
+        np.testing.assert_allclose(res.fields["rho"][k], 1000.0, rtol=1e-12)
+
+
+def test_background_pressure_needs_a_confined_scene():
+    from vesph_jax.config import SolverConfig
+
+    with pytest.raises(ValueError, match="background_pressure > 0 needs a confined scene"):
+        SolverConfig(dx=1e-3, n_fluid=4, box=(1.0, 1.0), background_pressure=1.0)
+    with pytest.raises(ValueError, match="background_pressure must be a finite pressure >= 0"):
+        SolverConfig(dx=1e-3, n_fluid=4, box=(1.0, 1.0), background_pressure=-1.0)
+    lay = PeriodicLayer(dx=1e-3, width=0.012, depth=0.01, g=0.0)
+    with pytest.raises(ValueError, match="needs the closed channel"):
+        lay.build(jnp.float64, background_pressure=1.0)

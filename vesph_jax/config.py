@@ -107,6 +107,13 @@ class SolverConfig:
             (`benchmarks/results/README.md`, session 5). 0 is the consistent operator; the
             default stays 0.01 because the validation drop at Δx = 4e-4 clusters with 0 (min
             pair 0.48 Δx against 0.54 Δx).
+        background_pressure: p_b [Pa] added to the pressure in the momentum equation,
+            σ = −(p + p_b) I + τ_p (fluid and wall; the stored `p` and the wall density stay
+            those of the equation of state). A constant pressure exerts no net force in the
+            continuum, but it keeps σ compressive where the polymer's tension τ_xx exceeds p,
+            against the tensile instability (Swegle et al. 1995; the SPH form then acts on
+            particle disorder only). For confined scenes only: with a free surface it would
+            push the surface out, so `free_surface=True` refuses p_b > 0 [choice: 0].
         constitutive: "tau" (exponential-Euler update of τ_p, spec §2) or "log" (the
             log-conformation update of Fattal & Kupferman, positive-definite by construction,
             spec §9) [choice].
@@ -169,6 +176,7 @@ class SolverConfig:
     wall_adhesion: bool = True
     wall_normal_ghost: str = "mirror"
     viscous_eta2: float = 0.01
+    background_pressure: float = 0.0
     wall_slip: bool = False
     constitutive: str = "tau"
     neighbour_format: str = "dense"
@@ -183,6 +191,16 @@ class SolverConfig:
             raise ValueError(f"dx must be > 0, got {self.dx}")
         if not self.viscous_eta2 >= 0:
             raise ValueError(f"viscous_eta2 must be >= 0 (η²/h²), got {self.viscous_eta2}")
+        if not (math.isfinite(self.background_pressure) and self.background_pressure >= 0):
+            raise ValueError(
+                f"background_pressure must be a finite pressure >= 0 [Pa], got "
+                f"{self.background_pressure}"
+            )
+        if self.background_pressure > 0 and self.free_surface:
+            raise ValueError(
+                "background_pressure > 0 needs a confined scene (free_surface=False): at a free "
+                f"surface it pushes the fluid out; got {self.background_pressure} Pa"
+            )
         check_mirror_options(self.mirror_x, self.neighbour_format, self.periodic_x)
         if self.mirror_x:
             if abs(self.origin[0] + 0.5 * self.box[0]) > 1e-9 * self.box[0]:

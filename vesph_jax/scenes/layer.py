@@ -74,6 +74,11 @@ class PeriodicLayer:
             # session 11). The drop keeps the uncorrected k (its default), see SolverConfig.
             opts["gradient_correction"] = True
         opts.update(cfg_options)
+        if opts.get("background_pressure", 0.0) > 0 and not self.top_wall:
+            raise ValueError(
+                "background_pressure > 0 needs the closed channel (top_wall=True): the layer's "
+                f"free top would be pushed out; got {opts['background_pressure']} Pa"
+            )
         cfg = SolverConfig(
             dx=dx,
             n_fluid=int(fx.size),
