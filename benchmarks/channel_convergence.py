@@ -161,8 +161,11 @@ def main():
             old = json.load(fh)
     res_ob = [int(v) for v in a.res.split(",")]
     res_n = [int(v) for v in a.newtonian_res.split(",")]
+    command = "python " + " ".join(sys.argv)
     doc = {
-        "command": "python " + " ".join(sys.argv),
+        "command": command,
+        # every invocation that added runs to this file, oldest first
+        "commands": old.get("commands", [old["command"]] if old else []) + [command],
         "machine": platform.processor() or platform.machine(),
         "setup": dict(L=L, rho=RHO, eta0=ETA0, F=F, c=a.c, ubar=UBAR, save_every=SAVE_EVERY),
         "viscous_eta2": a.viscous_eta2 if a.viscous_eta2 is not None else SolverConfig.viscous_eta2,
@@ -170,20 +173,27 @@ def main():
     }
     if old and (old["setup"] != doc["setup"] or old["viscous_eta2"] != doc["viscous_eta2"]):
         raise SystemExit(f"{a.out}.json was made with another set-up; choose another --out")
-    for name in a.cases.split(","):
+    names = a.cases.split(",")
+    unknown = [n for n in names if n not in CASES]
+    if unknown:
+        raise SystemExit(f"unknown --cases {unknown}; valid: {', '.join(CASES)}")
+    for name in names:
         case = CASES[name]
         ress = res_n if name == "newtonian" else res_ob
         opts = {} if a.viscous_eta2 is None else {"viscous_eta2": a.viscous_eta2}
         if a.gradient_correction is not None:
             opts["gradient_correction"] = a.gradient_correction == "true"
+        gc = opts.get("gradient_correction", True)  # the channel scene's default
+        saved = doc["cases"].get(name, {})
+        same_solver = saved.get("solver", {}) == CASE_SOLVER.get(name, {})
         kept = {
             r["L_over_dx"]: r
-            for r in doc["cases"].get(name, {}).get("runs", [])
-            if a.gradient_correction is None
-            or r["gradient_correction"] == (a.gradient_correction == "true")
+            for r in saved.get("runs", [])
+            if same_solver and r["gradient_correction"] == gc
         }
         opts.update(CASE_SOLVER.get(name, {}))
         rows = [kept[n] if n in kept else run(n, **case, c=a.c, **opts) for n in ress]
+        others = [r for n, r in sorted(kept.items()) if n not in ress]
         for r in rows:
             print(name, r["L_over_dx"], f"centre {r['centre_err_max']:.4f}",
                   f"profile {r['profile_err_max']:.4f}", f"min pair {r.get('min_pair_over_dx', math.nan):.3f} dx",
@@ -197,7 +207,8 @@ def main():
         doc["cases"][name] = {
             "params": case,
             "solver": CASE_SOLVER.get(name, {}),
-            "runs": rows,
+            "runs": sorted(rows + others, key=lambda r: r["L_over_dx"]),
+            "observed_order_over": ress,
             "observed_order": order,
         }
         print(name, "order", order, flush=True)
@@ -213,7 +224,9 @@ def main():
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(2, len(doc["cases"]), figsize=(4.7 * len(doc["cases"]), 7))
+    fig, ax = plt.subplots(
+        2, len(doc["cases"]), figsize=(4.7 * len(doc["cases"]), 7), squeeze=False
+    )
     for j, (name, c) in enumerate(doc["cases"].items()):
         for r in c["runs"]:
             t = np.array(r["t_over_lam_ref"])

@@ -157,3 +157,29 @@ def test_background_pressure_needs_a_confined_scene():
     lay = PeriodicLayer(dx=1e-3, width=0.012, depth=0.01, g=0.0)
     with pytest.raises(ValueError, match="needs the closed channel"):
         lay.build(jnp.float64, background_pressure=1.0)
+
+
+def test_background_pressure_enters_the_stress():
+    """`background_pressure` p_b is applied: the merged pressure of the stress is c²(ρ − ρ₀) + p_b
+    on every fluid particle and on every wall particle with fluid near (its Shepard value + p_b),
+    and the wall density is that of p_b = 0 (the equation of state has no p_b)."""
+    from vesph_jax import integrator
+
+    lay = PeriodicLayer(dx=1e-3, width=0.012, depth=0.01, c=1.0, eta=1.0, top_wall=True, g=0.0)
+    cfg0, st = lay.build(jnp.float64)
+    cfg1, _ = lay.build(jnp.float64, background_pressure=10.0)
+    prm = lay.params(jnp.float64, lam=0.025, beta=0.1, gx=0.0, gy=0.0)
+    st = st.__class__(**{**st.__dict__, "rho": st.rho * (1.0 + 1e-3 * np.cos(st.y / 0.003))})
+    mg = []
+    for cfg in (cfg0, cfg1):
+        nbrs = Simulator(cfg, st.n).allocate(st)
+        mg.append(integrator.evaluate(st, nbrs.idx, prm, cfg, jnp.zeros((), st.x.dtype)).mg)
+    near = np.asarray(mg[0].rho) != 1000.0  # wall rows with fluid near, and all fluid rows
+    nf = cfg0.n_fluid
+    np.testing.assert_allclose(np.asarray(mg[1].p)[:nf], np.asarray(mg[0].p)[:nf] + 10.0, atol=1e-9)
+    wall_near = near[nf:]
+    assert wall_near.sum() > 0
+    np.testing.assert_allclose(
+        np.asarray(mg[1].p)[nf:][wall_near], np.asarray(mg[0].p)[nf:][wall_near] + 10.0, atol=1e-9
+    )
+    np.testing.assert_allclose(np.asarray(mg[1].rho), np.asarray(mg[0].rho), rtol=1e-13)

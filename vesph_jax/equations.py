@@ -342,7 +342,8 @@ def wall_pressure(
     p_w = Σ_f [p_f + ρ_f g·(x_w − x_f)] W_wf / Σ_f W_wf (wall at rest, a_w = 0),
     ρ_w = ρ₀ + p_w/c², τ_w = Σ_f τ_f W_wf / Σ_f W_wf (Shepard, spec §3 [choice]) or 0.
     Where no fluid is near, p_w = 0 and τ_w = 0. With `cfg.background_pressure` p_b > 0 the
-    merged p (fluid and wall) is p + p_b and ρ_w = ρ₀ + (p_w − p_b)/c².
+    merged p (fluid and wall) is p + p_b and ρ_w = ρ₀ + (p_w − p_b)/c² (ρ₀ where no fluid is
+    near); `wall_suction=False` clamps the total p_w ≥ 0.
     """
     n = rho.shape[0]
     i = wp.i
@@ -370,7 +371,9 @@ def wall_pressure(
     return Merged(
         vx=wv.vx,
         vy=wv.vy,
-        rho=jnp.where(is_fluid, rho, prm.rho0 + (p_w - pb) / (prm.c * prm.c)),
+        rho=jnp.where(
+            is_fluid, rho, prm.rho0 + jnp.where(wv.near, p_w - pb, 0.0) / (prm.c * prm.c)
+        ),
         p=jnp.where(is_fluid, p, p_w),
         txx=jnp.where(is_fluid, txx, twxx),
         txy=jnp.where(is_fluid, txy, twxy),
