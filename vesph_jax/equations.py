@@ -347,8 +347,8 @@ def wall_pressure(
     """
     n = rho.shape[0]
     i = wp.i
-    pb = cfg.background_pressure
-    p = pressure(rho, prm) + pb if pb > 0 else pressure(rho, prm)
+    pb = cfg.background_pressure  # 0.0 unless set: adding it then changes no value
+    p = pressure(rho, prm) + pb
     ghyd = prm.gx * (-wp.dx) + prm.gy * (-wp.dy)  # g·(x_w − x_f), x_w = x_j, x_f = x_i
     cols = [(p[i] + rho[i] * ghyd) * wp.w]
     if cfg.wall_stress == "shepard":
