@@ -21,7 +21,9 @@ particle rows next to y = L/2, each against the series at its own y), the profil
 max_t max_i |u_i − u_series(y_i, t)| / ū∞, the error history, and the observed order
 p = log2(e(L/Δx) / e(2 L/Δx)), and the closest fluid–fluid pair over the run (the solver's
 monitor): a run whose pairs come closer than 0.5 Δx is marked `clustered` (a particle
-instability, not an accuracy result). Runs already in PREFIX.json with the same case, L/Δx
+instability, not an accuracy result). A run that ends with a detected failure
+(`SimulationError`) is recorded as `failed` with its cause, step and time, and the later runs
+and cases go on; the observed order is taken over the runs that finished. Runs already in PREFIX.json with the same case, L/Δx
 and options are kept (`--cases` picks cases). Writes PREFIX.json and PREFIX.png.
 
 `--gradient-correction` sets `SolverConfig.gradient_correction` (the velocity gradient k B of
@@ -52,7 +54,7 @@ import jax.numpy as jnp  # noqa: E402
 
 from vesph_jax.analytic import newtonian_poiseuille, waters_king  # noqa: E402
 from vesph_jax.config import SolverConfig  # noqa: E402
-from vesph_jax.integrator import Simulator  # noqa: E402
+from vesph_jax.integrator import SimulationError, Simulator  # noqa: E402
 from vesph_jax.scenes.layer import PeriodicLayer  # noqa: E402
 from vesph_jax.timestep import stable_dt, steps_per_interval  # noqa: E402
 
@@ -134,6 +136,24 @@ def run(nres, E, beta, c=C, **cfg_options):
     }
 
 
+def run_or_failure(nres, E, beta, **kw):
+    """`run`, or for a run that ends with a detected failure a record of it (cause, step, time:
+    issue 3 asks that every failure be reported), so the later cases still run."""
+    try:
+        return run(nres, E, beta, **kw)
+    except SimulationError as e:
+        return {
+            "L_over_dx": nres,
+            "gradient_correction": kw.get("gradient_correction", True),
+            "failed": True,
+            "error": str(e),
+            "cause": e.cause,
+            "step": e.step,
+            "t_over_lam": e.time / (E * RHO * L * L / ETA0) if E > 0 else math.nan,
+            "wall_s": math.nan,
+        }
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--res", default="10,20,40,80")
@@ -192,23 +212,28 @@ def main():
             if same_solver and r["gradient_correction"] == gc
         }
         opts.update(CASE_SOLVER.get(name, {}))
-        rows = [kept[n] if n in kept else run(n, **case, c=a.c, **opts) for n in ress]
+        rows = [kept[n] if n in kept else run_or_failure(n, **case, c=a.c, **opts) for n in ress]
         others = [r for n, r in sorted(kept.items()) if n not in ress]
         for r in rows:
+            if r.get("failed"):
+                print(name, r["L_over_dx"], "FAILED:", r["error"], flush=True)
+                continue
             print(name, r["L_over_dx"], f"centre {r['centre_err_max']:.4f}",
                   f"profile {r['profile_err_max']:.4f}", f"min pair {r.get('min_pair_over_dx', math.nan):.3f} dx",
                   "CLUSTERED" if r.get("clustered") else "", f"{r['wall_s']:.1f} s", flush=True)  # fmt: skip
+        # the observed order over the consecutive resolutions that finished
+        done = [(n, r) for n, r in zip(ress, rows, strict=True) if not r.get("failed")]
         order = {}
         for key in ("centre_err_max", "profile_err_max"):
             order[key] = [
-                math.log(rows[i][key] / rows[i + 1][key]) / math.log(ress[i + 1] / ress[i])
-                for i in range(len(rows) - 1)
+                math.log(r0[key] / r1[key]) / math.log(n1 / n0)
+                for (n0, r0), (n1, r1) in zip(done, done[1:], strict=False)
             ]
         doc["cases"][name] = {
             "params": case,
             "solver": CASE_SOLVER.get(name, {}),
             "runs": sorted(rows + others, key=lambda r: r["L_over_dx"]),
-            "observed_order_over": ress,
+            "observed_order_over": [n for n, _ in done],
             "observed_order": order,
         }
         print(name, "order", order, flush=True)
@@ -229,6 +254,8 @@ def main():
     )
     for j, (name, c) in enumerate(doc["cases"].items()):
         for r in c["runs"]:
+            if r.get("failed"):
+                continue
             t = np.array(r["t_over_lam_ref"])
             lab = f"L/dx = {r['L_over_dx']}" + (" (clustered)" if r.get("clustered") else "")
             ax[0, j].plot(t, r["centre_u_over_ubar"], label=lab)
