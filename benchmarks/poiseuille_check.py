@@ -4,6 +4,8 @@
 
 (arguments: particles across the gap L/dx, SolverConfig overrides). Prints the centreline velocity
 over t <= 10 lambda against the series (physics-spec section 8: E = 0.25, beta = 1/9).
+The channel scene (`PeriodicLayer` with its top wall) switches the corrected velocity gradient
+on; `"dict(gradient_correction=False)"` runs the plain one. The first line printed says which.
 """
 
 import sys
@@ -39,7 +41,17 @@ nsave = 20
 tend = 10 * lam
 nsp = int(np.ceil(tend / nsave / dt))
 dt = tend / nsave / nsp
-print("N", cfg.n_fluid, "dt", dt, act, "steps", nsp * nsave)
+print(
+    "N",
+    cfg.n_fluid,
+    "dt",
+    dt,
+    act,
+    "steps",
+    nsp * nsave,
+    "gradient_correction",
+    cfg.gradient_correction,
+)
 sim = Simulator(cfg, st.n)
 res = sim.simulate(st, prm, dt=dt, steps_per_save=nsp, n_saves=nsave, v_bound=0.1)
 
