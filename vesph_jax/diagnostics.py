@@ -6,6 +6,11 @@
 * bounce height h(T) = (min y − Δx/2 − y_wall)/d₀ over the same cluster, clipped at 0;
   first contact: the first save with h < ½Δx/d₀; h_max = max of h after it;
   a bounce is h_max > ½Δx/d₀.
+* contact width w(T) = (max x − min x)/d₀ over the particles of the same cluster whose centre
+  lies within Δx of the wall surface (the first lattice layer sits at ½Δx): the wetted footprint
+  that the contact lines bound; NaN while no particle is that close. Not in the spec: with the
+  no-slip wall the recoil minimum d_min is set by how far the contact lines recede
+  (benchmarks/contact_line.py).
 """
 
 from __future__ import annotations
@@ -20,6 +25,9 @@ CONVENTIONS = {
     "contact": "first saved T with h(T) < 0.5 dx/d0",
     "h_max": "max of h(T) after first contact; bounce if h_max > 0.5 dx/d0",
     "cluster": "connected components of fluid pairs closer than 2h",
+    "contact_width": "w(T) = (max x - min x)/d0 over the cluster's particles with y - y_wall < dx; "
+    "NaN when none",
+    "w_max": "max of w(T); w_at_d_min: w at T(d_min); w_recession = w_max - min of w after T(w_max)",
 }
 
 
@@ -59,6 +67,38 @@ def spread_and_height(
         d[k] = (xs[mask].max() - xs[mask].min()) / d0
         hh[k] = max((ys[mask].min() - 0.5 * dx - y_wall) / d0, 0.0)
     return d, hh, sizes
+
+
+def contact_width(
+    x: np.ndarray, y: np.ndarray, *, d0: float, dx: float, h: float, y_wall: float = 0.0
+) -> np.ndarray:
+    """w(T) for snapshots x, y of shape [n_save, n_fluid] (module doc; NaN where no particle of
+    the largest cluster lies within Δx of the wall surface)."""
+    ns = x.shape[0]
+    w = np.full(ns, np.nan)
+    for k in range(ns):
+        good = np.isfinite(x[k]) & np.isfinite(y[k])
+        xs, ys = x[k][good], y[k][good]
+        mask = largest_cluster(xs, ys, 2.0 * h) & (ys - y_wall < dx)
+        if mask.any():
+            w[k] = (xs[mask].max() - xs[mask].min()) / d0
+    return w
+
+
+def contact_summary(T: np.ndarray, w: np.ndarray, T_d_min: float) -> dict:
+    """w_max, its time, w at T(d_min) and the recession w_max − min(w after T(w_max)) (NaN
+    where the drop never touched the wall)."""
+    nan = float("nan")
+    if not np.isfinite(w).any():
+        return dict(w_max=nan, T_w_max=nan, w_at_d_min=nan, w_recession=nan)
+    k = int(np.nanargmax(w))
+    out = {"w_max": float(w[k]), "T_w_max": float(T[k])}
+    out["w_recession"] = float(w[k] - np.nanmin(w[k:]))
+    if np.isfinite(T_d_min):
+        out["w_at_d_min"] = float(w[int(np.argmin(np.abs(T - T_d_min)))])
+    else:
+        out["w_at_d_min"] = nan
+    return out
 
 
 def summary(T: np.ndarray, spread: np.ndarray, height: np.ndarray, *, dx: float, d0: float) -> dict:

@@ -201,6 +201,7 @@ class DropResult:
     height: np.ndarray
     cluster_size: np.ndarray
     summary: dict
+    contact_width: np.ndarray  # w(T), units of d₀ (`diagnostics.contact_width`)
     fields: (
         dict  # [n_save, n_fluid of the whole drop] (with mirror_x: the real half, then the images)
     )
@@ -382,6 +383,10 @@ def run_drop(
         res.fields["x"], res.fields["y"], d0=scene.d0, dx=scene.dx, h=cfg.h
     )
     summ = diagnostics.summary(T, spread, height, dx=scene.dx, d0=scene.d0)
+    contact = diagnostics.contact_width(
+        res.fields["x"], res.fields["y"], d0=scene.d0, dx=scene.dx, h=cfg.h
+    )
+    summ.update(diagnostics.contact_summary(T, contact, summ["T_d_min"]))
     mon = res.monitor
     summ.update(monitor_summary(mon, scene), elastic_wave_speed_over_c=_ce_over_c(scene))
     timing = dict(res.timing, simulate_wall=wall)
@@ -401,6 +406,7 @@ def run_drop(
         height=height,
         cluster_size=sizes,
         summary=summ,
+        contact_width=contact,
         fields=res.fields,
         monitor=mon,
         dt=dt,

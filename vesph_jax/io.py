@@ -7,8 +7,8 @@ twice the `n_fluid` of the stored solver configuration):
 * ``/particles/<field>`` [n_save, n_fluid]: x, y [m], vx, vy [m/s], rho [kg/m³], txx, txy, tyy [Pa],
   surface [-], p [Pa] (p = c²(ρ − ρ₀)); ``/particles/id`` [n_fluid] (stable particle ids: the array
   index, particles are never reordered) and ``/particles/T`` [n_save] (save times, units d₀/V).
-* ``/series/T``, ``/series/spread``, ``/series/height``, ``/series/cluster_size`` and
-  ``/series/energy_<name>`` [n_save] (one value per save time).
+* ``/series/T``, ``/series/spread``, ``/series/height``, ``/series/cluster_size``,
+  ``/series/contact_width`` and ``/series/energy_<name>`` [n_save] (one value per save time).
 * ``/monitor/<name>`` [n_save − 1]: per-interval extremes; entry k belongs to the save interval
   (T[k], T[k+1]], i.e. to the interval ending at T[k+1].
 * root attributes: the `RunOptions` fields (`dt_option` for `RunOptions.dt`, since ``dt`` is the
@@ -56,6 +56,7 @@ UNITS = {
     "spread": "d0",
     "height": "d0",
     "cluster_size": "particles",
+    "contact_width": "d0",
     "vmax": "m/s",
     "drho": "1 (max |rho/rho0 - 1|)",
     "min_pair": "m",
@@ -215,6 +216,7 @@ def _write(f, result, command_line: list[str]) -> None:
     _dataset(gs, "spread", np.asarray(result.spread, dtype=np.float64))
     _dataset(gs, "height", np.asarray(result.height, dtype=np.float64))
     _dataset(gs, "cluster_size", np.asarray(result.cluster_size, dtype=np.int64))
+    _dataset(gs, "contact_width", np.asarray(result.contact_width, dtype=np.float64))
     for name, arr in result.energies.items():
         _dataset(gs, f"energy_{name}", np.asarray(arr, dtype=np.float64))
     gs.attrs["energy_note"] = (
@@ -332,7 +334,7 @@ def read_run(path, particles: bool = True) -> dict:
     Returns a dict with
       * "attrs": root attributes (JSON ones decoded: dicts, lists),
       * "summary", "conventions": the attributes of those groups ({} for a run in progress),
-      * "series": name -> array [n_save] (T, spread, height, cluster_size, energy_*),
+      * "series": name -> array [n_save] (T, spread, height, cluster_size, contact_width, energy_*),
       * "monitor": name -> array [n_save − 1] (intervals ending at T[1:]),
       * "particles": name -> array [n_save, n_fluid] (plus id, T), only if `particles`.
     """

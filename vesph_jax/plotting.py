@@ -265,6 +265,8 @@ def plot_run(
 
     # d(T) ------------------------------------------------------------------------------------
     ax_d.plot(T, ser["spread"], "-", color="C0", lw=1.6, label="this run")
+    if "contact_width" in ser:  # files of older versions lack it
+        ax_d.plot(T, ser["contact_width"], ":", color="C0", lw=1.2, label="contact width w(T)")
     if np.isfinite(summ.get("d_max", np.nan)):
         ax_d.plot(summ["T_d_max"], summ["d_max"], "o", color="C0", ms=5)
         ax_d.annotate(
