@@ -183,3 +183,32 @@ def test_background_pressure_enters_the_stress():
         np.asarray(mg[1].p)[nf:][wall_near], np.asarray(mg[0].p)[nf:][wall_near] + 10.0, atol=1e-9
     )
     np.testing.assert_allclose(np.asarray(mg[1].rho), np.asarray(mg[0].rho), rtol=1e-13)
+
+
+@pytest.mark.parametrize("b_over_L", [0.05, 0.2])
+def test_navier_slip_channel_steady_profile(b_over_L):
+    """Steady Newtonian channel with a Navier slip length b on both walls
+    (`SolverConfig.wall_slip_length`) against the exact profile
+    u(y) = F/(2ν) (y(L − y) + bL), whose centreline is 1 + 4b/L times the no-slip one (1.2 and
+    1.8 here), at L/Δx = 20, t = 2L²/ν (steady to < 1e-5). Centreline within 1 %, every particle
+    within 1.5 % of u_c. Measured: centreline 0.48 % / 0.45 %, profile 0.92 % / 0.61 % (and at
+    L/Δx = 40, b = 0.05 L: 0.02 % / 0.36 %)."""
+    L = 0.01
+    res, p = _channel(20, 0.0, 1.0, viscous_eta2=0.0, wall_slip_length=b_over_L * L, t_end=0.2)
+    nu, F = p["nu0"], p["F"]
+    y, u = res.fields["y"][-1], res.fields["vx"][-1]
+    exact = F / (2 * nu) * (y * L - y * y + b_over_L * L * L)
+    c = np.abs(y - L / 2) < 0.6 * p["dx"]
+    uc = exact[c].mean()
+    assert abs(u[c].mean() / uc - 1) < 0.01
+    assert np.max(np.abs(u - exact)) / uc < 0.015
+
+
+def test_wall_slip_length_is_checked():
+    from vesph_jax.config import SolverConfig
+
+    for bad in (-1e-4, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="wall_slip_length must be a finite length >= 0"):
+            SolverConfig(dx=1e-3, n_fluid=1, box=(1.0, 1.0), wall_slip_length=bad)
+    with pytest.raises(ValueError, match="needs wall_slip=False"):
+        SolverConfig(dx=1e-3, n_fluid=1, box=(1.0, 1.0), wall_slip_length=1e-4, wall_slip=True)

@@ -119,6 +119,14 @@ class SolverConfig:
             spec §9) [choice].
         wall_slip: free-slip wall (tangential ghost velocity not reflected); the spec's wall is
             no-slip, this is a sensitivity option [choice].
+        wall_slip_length: Navier slip length b [m] of the wall, u_t = b ∂u_t/∂n at the wall
+            plane (`equations.wall_velocity`): the tangential ghost velocity is
+            v_g = ṽ (b − δ)/(b + δ), δ half the mean distance between a wall particle and its
+            fluid neighbours, so 0 is the spec's no-slip wall (Adami et al. 2012) and a large
+            b the free slip. A contact line cannot move on a no-slip wall in the continuum
+            (Huh & Scriven 1971); in SPH it moves by a numerical slip of order Δx, so the drop's
+            recoil falls with refinement (benchmarks/contact_line.py). A physical b is a length
+            that refinement does not shrink [choice: 0].
         neighbour_format: layout of the jax-md neighbour list and of the pair passes: "dense"
             (jax-md `Dense`, (N, K): every pair sits in both particles' rows and each pass is
             a set of row sums; computes each pair twice but needs no scatter, the faster one on
@@ -178,6 +186,7 @@ class SolverConfig:
     viscous_eta2: float = 0.01
     background_pressure: float = 0.0
     wall_slip: bool = False
+    wall_slip_length: float = 0.0
     constitutive: str = "tau"
     neighbour_format: str = "dense"
     mirror_x: bool = False
@@ -189,6 +198,14 @@ class SolverConfig:
                 raise ValueError(f"{key} must be one of {allowed}, got {getattr(self, key)!r}")
         if not self.dx > 0:
             raise ValueError(f"dx must be > 0, got {self.dx}")
+        if not (math.isfinite(self.wall_slip_length) and self.wall_slip_length >= 0):
+            raise ValueError(
+                f"wall_slip_length must be a finite length >= 0 [m], got {self.wall_slip_length}"
+            )
+        if self.wall_slip_length > 0 and self.wall_slip:
+            raise ValueError(
+                "wall_slip_length > 0 needs wall_slip=False (wall_slip is the free slip, b = ∞)"
+            )
         if not self.viscous_eta2 >= 0:
             raise ValueError(f"viscous_eta2 must be >= 0 (η²/h²), got {self.viscous_eta2}")
         if not (math.isfinite(self.background_pressure) and self.background_pressure >= 0):

@@ -57,6 +57,7 @@ SOLVER_CHOICES = {
     "wall_normal_ghost": str,
     "viscous_eta2": float,
     "wall_slip": bool,
+    "wall_slip_length": float,
     "constitutive": str,
     "neighbour_format": str,
     "mirror_x": bool,

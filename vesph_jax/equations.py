@@ -285,14 +285,16 @@ def _near(wsum, cfg, dtype, n):
 
 
 def wall_velocity(wp: Pairs, vx, vy, cfg: SolverConfig) -> WallVelocity:
-    """Ghost velocities v_g = 2 v_wall − Σ_f v_f W_wf / Σ_f W_wf with v_wall = 0 (no-slip).
+    """Ghost velocities v_g = 2 v_wall − Σ_f v_f W_wf / Σ_f W_wf with v_wall = 0 (no-slip; the
+    tangential component with a Navier slip length or free slip, and the normal one, as the
+    `SolverConfig` wall options say).
 
     Where Σ_f W_wf ≈ 0 (no fluid near), v_g = v_wall, with a double-`where`.
     """
     n = vx.shape[0]
     # wall pairs: i fluid, j wall: sums go to j
     cols = [wp.w, _odd(vx, wp.i, wp.mi) * wp.w, vy[wp.i] * wp.w]
-    if cfg.wall_normal_ghost == "unilateral":
+    if cfg.wall_normal_ghost == "unilateral" or cfg.wall_slip_length > 0:
         cols.append(-wp.dy * wp.w)  # (y_w − y_f) W_wf: which side of the wall the fluid is on
     s = _reduce(wp, n, None, cols)
     wsum = s[:, 0]
@@ -305,6 +307,14 @@ def wall_velocity(wp: Pairs, vx, vy, cfg: SolverConfig) -> WallVelocity:
         # free slip: the tangential (x) component is not reflected either [choice; not the
         # paper's no-slip wall, a sensitivity option]
         gx = -gx
+    elif cfg.wall_slip_length > 0:
+        # Navier slip u_wall = b ∂u/∂n: with the wall plane midway between the wall particle and
+        # its fluid's mean position (the assumption behind Adami's v_g = −ṽ), a linear profile
+        # through ṽ and v_g gives v_g = ṽ (b − δ)/(b + δ), δ = half that distance; b = 0 is
+        # Adami's no-slip ghost, b → ∞ the free slip
+        delta = 0.5 * jnp.abs(jnp.where(near, s[:, 3] / den, 0.0))
+        b = cfg.wall_slip_length
+        gx = gx * (delta - b) / (delta + b)
     if cfg.wall_normal_ghost == "free":
         # walls are horizontal (normal along y): no-slip for the tangential component only, the
         # normal component is not reflected, so the viscous term does not hold a separating
