@@ -8,7 +8,7 @@ Each run is the validation case (Re = 5, Wi = 1, β = 0.1, T from 0 to 6, float6
 and the contact width w(T) (`vesph_jax.diagnostics.contact_width`: the extent of the particles
 within Δx of the wall, i.e. the wetted footprint between the two contact lines), d_max, d_min,
 w_max, w at T(d_min) and the recession w_max − min w afterwards, the closest pair, Δt, steps and
-wall time. Runs already in PREFIX.json with the same key (Δx, DIV, tag) are kept. Writes
+wall time; a run that fails records its error instead. Runs already in PREFIX.json with the same key (Δx, DIV, tag) are kept. Writes
 PREFIX.json and PREFIX.png.
 """
 
@@ -31,6 +31,7 @@ import jax  # noqa: E402
 jax.config.update("jax_enable_x64", True)
 
 from vesph_jax.drop_run import SOLVER_CHOICES, RunOptions, choose_dt, run_drop  # noqa: E402
+from vesph_jax.integrator import SimulationError  # noqa: E402
 from vesph_jax.timestep import steps_per_interval  # noqa: E402
 
 
@@ -96,12 +97,18 @@ def main():
         if key in doc["runs"] and doc["runs"][key].get("solver") == solver:
             r = doc["runs"][key]
         else:
-            r = one(dx, div, solver)
+            try:
+                r = one(dx, div, solver)
+            except SimulationError as e:  # recorded, and the other runs go on
+                r = {"dx": dx, "div": div, "failed": True, "error": str(e)}
             r["solver"] = solver
             r["tag"] = a.tag
             doc["runs"][key] = r
             with open(a.out + ".json", "w") as fh:
                 json.dump(doc, fh, indent=1)
+        if r.get("failed"):
+            print(f"{key}: FAILED: {r['error']}", flush=True)
+            continue
         print(
             f"{key}: d_max {r['d_max']:.4f} d_min {r['d_min']:.4f} (T {r['T_d_min']:.2f}) "
             f"w_max {r['w_max']:.4f} (T {r['T_w_max']:.2f}) w(T_dmin) {r['w_at_d_min']:.4f} "
@@ -118,7 +125,8 @@ def main():
     import matplotlib.pyplot as plt
 
     fig, (a0, a1) = plt.subplots(1, 2, figsize=(12, 4.5), layout="constrained")
-    for i, (key, r) in enumerate(sorted(doc["runs"].items(), key=lambda kv: -kv[1]["dx"])):
+    done = {k: r for k, r in doc["runs"].items() if not r.get("failed")}
+    for i, (key, r) in enumerate(sorted(done.items(), key=lambda kv: -kv[1]["dx"])):
         col = f"C{i % 10}"
         T = np.array(r["T"])
         w = np.array([np.nan if v is None else v for v in r["contact_width"]])
