@@ -113,7 +113,10 @@ class SolverConfig:
             continuum, but it keeps σ compressive where the polymer's tension τ_xx exceeds p,
             against the tensile instability (Swegle et al. 1995; the SPH form then acts on
             particle disorder only). For confined scenes only: with a free surface it would
-            push the surface out, so `free_surface=True` refuses p_b > 0 [choice: 0].
+            push the surface out, so `free_surface=True` refuses p_b > 0 [choice: 0]. Its
+            restoring force on a disordered particle travels at ~√(p_b/ρ₀), which the
+            automatic Δt (`timestep`, acoustic limit with c) does not include: keep
+            p_b ≪ ρ₀c² (the channel benchmark's 10 Pa is 1 % of ρ₀c² = 1000 Pa).
         constitutive: "tau" (exponential-Euler update of τ_p, spec §2) or "log" (the
             log-conformation update of Fattal & Kupferman, positive-definite by construction,
             spec §9) [choice].
