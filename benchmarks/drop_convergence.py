@@ -10,7 +10,8 @@ Wi, β) to T = 8 with the released wall of the bouncing studies (`wall_suction =
 `wall_adhesion = false`, `wall_normal_ghost = free`, `benchmarks/paper_sweeps.py`). Runs already
 in the JSON file are kept (the script is restartable per resolution).
 
-For a quantity f at the three finest resolutions h₁ > h₂ > h₃ the observed order p solves
+For a quantity f at three resolutions h₁ > h₂ > h₃ (every three of the runs are reported; the
+finest three are the JSON's `estimates`, all of them `estimates_by_triplet`) the observed order p solves
 (f₁ − f₂)/(f₂ − f₃) = (h₁ᵖ − h₂ᵖ)/(h₂ᵖ − h₃ᵖ) (bisection on p ∈ (0, 8]); where the differences
 change sign the convergence is oscillatory and no order is given. The Richardson estimate is
 f₃ + (f₃ − f₂)/((h₂/h₃)ᵖ − 1), and its error bar Roache's grid convergence index
@@ -21,6 +22,7 @@ Writes ``benchmarks/results/drop_convergence_<case>.json`` and ``.png``.
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import math
 import time
@@ -112,23 +114,30 @@ def report(case, data):
             f"{r['dx']:9.2e} {r['n_fluid']:7d} {r['n_steps']:7d} {r['wall_s']:7.0f} "
             + " ".join(f"{r['summary'][q]:8.4f}" for q in QUANTITIES)
         )
-    est = {}
-    if len(runs) >= 3:
-        three = runs[-3:]
+    by_triplet = {}
+    # every three resolutions (the finest three last: they give `estimates`)
+    for three in sorted(itertools.combinations(runs, 3), key=lambda t: [-r["dx"] for r in t]):
         h = [r["dx"] for r in three]
+        key = ", ".join(f"{v:g}" for v in h)
+        lines.append(f"Δx = {key}:")
+        est = {}
         for q in QUANTITIES:
             f = [r["summary"][q] for r in three]
             o = observed_order(h, f)
             if o is None:
                 same = len(set(f)) == 1
                 note = "the same at every Δx" if same else "not monotone"
-                est[q] = {"order": None, "note": note, "f": f}
-                lines.append(f"  {q}: {note} over Δx = {h}: {np.round(f, 4).tolist()}")
+                est[q] = {"order": None, "note": note, "f": f, "dx": h}
+                lines.append(f"  {q}: {note}: {np.round(f, 4).tolist()}")
             else:
                 p, ext, gci = o
                 est[q] = {"order": p, "richardson": ext, "gci": gci, "f": f, "dx": h}
-                lines.append(f"  {q}: observed order {p:.2f}, Richardson {ext:.4f} ± {gci:.4f}")
-    return "\n".join(lines), est
+                lines.append(
+                    f"  {q}: {np.round(f, 4).tolist()}, observed order {p:.2f}, "
+                    f"Richardson {ext:.4f} ± {gci:.4f}"
+                )
+        by_triplet[key] = est
+    return "\n".join(lines), by_triplet
 
 
 def plot(case, data):
@@ -176,12 +185,18 @@ def main(argv=None):
                 continue
             rec = run(args.case, dx)
             data["runs"].append(rec)
-            data["command"] = "python benchmarks/drop_convergence.py " + " ".join(argv or [])
+            command = "python benchmarks/drop_convergence.py " + " ".join(argv or [])
+            # every invocation that added a run, oldest first
+            data["commands"] = data.get("commands", [data["command"]] if "command" in data else [])
+            data["commands"].append(command)
+            data["command"] = command
             data["date"] = time.strftime("%Y-%m-%d %H:%M:%S")
             out.write_text(json.dumps(data))
             print(f"dx {dx:g}: {rec['summary']} ({rec['wall_s']:.0f} s)", flush=True)
-    text, est = report(args.case, data)
-    data["estimates"] = est
+    text, by_triplet = report(args.case, data)
+    # the finest three (the figure's Richardson points), and every triplet
+    data["estimates"] = by_triplet[list(by_triplet)[-1]] if by_triplet else {}
+    data["estimates_by_triplet"] = by_triplet
     out.write_text(json.dumps(data))
     print(text)
     plot(args.case, data)
