@@ -23,7 +23,8 @@ p = log2(e(L/Δx) / e(2 L/Δx)), and the closest fluid–fluid pair over the run
 monitor): a run whose pairs come closer than 0.5 Δx is marked `clustered` (a particle
 instability, not an accuracy result). A run that ends with a detected failure
 (`SimulationError`) is recorded as `failed` with its cause, step and time, and the later runs
-and cases go on; the observed order is taken over the runs that finished. Runs already in PREFIX.json with the same case, L/Δx
+and cases go on; the observed order is taken over the runs that finished (a failed run kept in
+the file is not retried: remove it from the JSON to run it again). Runs already in PREFIX.json with the same case, L/Δx
 and options are kept (`--cases` picks cases). Writes PREFIX.json and PREFIX.png.
 
 `--gradient-correction` sets `SolverConfig.gradient_correction` (the velocity gradient k B of
@@ -149,7 +150,7 @@ def run_or_failure(nres, E, beta, **kw):
             "error": str(e),
             "cause": e.cause,
             "step": e.step,
-            "t_over_lam": e.time / (E * RHO * L * L / ETA0) if E > 0 else math.nan,
+            "t_over_lam_ref": e.time / LAM_REF,  # as the finished runs' times
             "wall_s": math.nan,
         }
 

@@ -1,7 +1,7 @@
 """What sets the recoil minimum d_min of the validation case: the contact lines on the no-slip wall.
 
-    python benchmarks/contact_line.py [--runs 8e-4:1,4e-4:1,4e-4:2,4e-4:4,2.5e-4:1,1.6e-4:1]
-        [--set wall_slip=true --tag slip] [--out benchmarks/results/contact_line]
+    python benchmarks/contact_line.py [--runs 8e-4:1,4e-4:1,4e-4:2,4e-4:4,2.5e-4:1]
+        [--set wall_slip_length=1e-4 --tag b=0.1mm] [--out benchmarks/results/contact_line]
 
 Each run is the validation case (Re = 5, Wi = 1, β = 0.1, T from 0 to 6, float64, saves every
 0.05) at Δx:DIV, with Δt = Δt_auto/DIV (Δt_auto: the automatic step at that Δx). Per run: d(T)

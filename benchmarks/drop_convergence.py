@@ -179,16 +179,17 @@ def main(argv=None):
     out = RESULTS / f"drop_convergence_{args.case}.json"
     data = json.loads(out.read_text()) if out.exists() else {"runs": []}
     data["case"] = CASES[args.case]
+    # every invocation that added a run, oldest first
+    data["commands"] = data.get("commands", [data["command"]] if "command" in data else [])
+    command = "python benchmarks/drop_convergence.py " + " ".join(argv or [])
     if not args.report:
         for dx in args.dx:
             if any(math.isclose(r["dx"], dx) for r in data["runs"]):
                 continue
             rec = run(args.case, dx)
             data["runs"].append(rec)
-            command = "python benchmarks/drop_convergence.py " + " ".join(argv or [])
-            # every invocation that added a run, oldest first
-            data["commands"] = data.get("commands", [data["command"]] if "command" in data else [])
-            data["commands"].append(command)
+            if data["commands"][-1:] != [command]:
+                data["commands"].append(command)
             data["command"] = command
             data["date"] = time.strftime("%Y-%m-%d %H:%M:%S")
             out.write_text(json.dumps(data))

@@ -185,14 +185,15 @@ def test_background_pressure_enters_the_stress():
     np.testing.assert_allclose(np.asarray(mg[1].rho), np.asarray(mg[0].rho), rtol=1e-13)
 
 
-@pytest.mark.parametrize("b_over_L", [0.05, 0.2])
+@pytest.mark.parametrize("b_over_L", [0.02, 0.05, 0.2])
 def test_navier_slip_channel_steady_profile(b_over_L):
     """Steady Newtonian channel with a Navier slip length b on both walls
     (`SolverConfig.wall_slip_length`) against the exact profile
-    u(y) = F/(2ν) (y(L − y) + bL), whose centreline is 1 + 4b/L times the no-slip one (1.2 and
-    1.8 here), at L/Δx = 20, t = 2L²/ν (steady to < 1e-5). Centreline within 1 %, every particle
-    within 1.5 % of u_c. Measured: centreline 0.48 % / 0.45 %, profile 0.92 % / 0.61 % (and at
-    L/Δx = 40, b = 0.05 L: 0.02 % / 0.36 %)."""
+    u(y) = F/(2ν) (y(L − y) + bL), whose centreline is 1 + 4b/L times the no-slip one (1.08, 1.2
+    and 1.8 here; b = 0.4, 1 and 4 Δx), at L/Δx = 20, t = 2L²/ν (the slowest mode is down to
+    ~3e-5 of u_c). Centreline within 1 %, every particle within 1.5 % of u_c. Measured:
+    centreline 0.27 / 0.48 / 0.45 %, profile 0.80 / 0.92 / 0.61 % (and at L/Δx = 40,
+    b = 0.05 L: 0.02 % / 0.36 %)."""
     L = 0.01
     res, p = _channel(20, 0.0, 1.0, viscous_eta2=0.0, wall_slip_length=b_over_L * L, t_end=0.2)
     nu, F = p["nu0"], p["F"]

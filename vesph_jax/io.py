@@ -8,7 +8,8 @@ twice the `n_fluid` of the stored solver configuration):
   surface [-], p [Pa] (p = c²(ρ − ρ₀)); ``/particles/id`` [n_fluid] (stable particle ids: the array
   index, particles are never reordered) and ``/particles/T`` [n_save] (save times, units d₀/V).
 * ``/series/T``, ``/series/spread``, ``/series/height``, ``/series/cluster_size``,
-  ``/series/contact_width`` and ``/series/energy_<name>`` [n_save] (one value per save time).
+  ``/series/contact_width`` and ``/series/energy_<name>`` [n_save] (one value per save time;
+  the in-progress file of `ProgressFile` holds T, spread and height only).
 * ``/monitor/<name>`` [n_save − 1]: per-interval extremes; entry k belongs to the save interval
   (T[k], T[k+1]], i.e. to the interval ending at T[k+1].
 * root attributes: the `RunOptions` fields (`dt_option` for `RunOptions.dt`, since ``dt`` is the
