@@ -60,3 +60,20 @@ def test_contact_summary_recession():
     assert s == {"w_max": 2.0, "T_w_max": 2.0, "w_at_d_min": 1.5, "w_recession": 0.5}
     s = diagnostics.contact_summary(T, np.full(5, np.nan), T_d_min=3.0)
     assert all(np.isnan(v) for v in s.values())
+
+
+def test_run_file_holds_the_contact_width(tiny_run_file):
+    """`vesph run` writes w(T) as `/series/contact_width` (units d₀), one value per save; the tiny
+    run ends (T = 0.2) long before the drop, released 1.5 d₀ above the wall, reaches it, so
+    every value is NaN, as the convention says."""
+    import h5py
+
+    with h5py.File(tiny_run_file) as f:
+        ds = f["series/contact_width"]
+        assert ds.attrs["units"] == "d0"
+        w = ds[()]
+        assert w.shape == f["series/T"].shape
+        assert np.all(np.isnan(w))
+        # no particle within Δx of the wall (y = 0)
+        assert np.all(f["particles/y"][()] > float(f.attrs["dx"]))
+        assert "contact_width" in f["conventions"].attrs
