@@ -5,7 +5,7 @@
 
 Each run is the validation case (Re = 5, Wi = 1, β = 0.1, T from 0 to 6, float64, saves every
 0.05) at Δx:DIV, with Δt = Δt_auto/DIV (Δt_auto: the automatic step at that Δx). Per run: d(T)
-and the contact width w(T) (`vesph_jax.diagnostics.contact_width`: the extent of the particles
+and the contact width w(T) (`vesph_jax.diagnostics.spread_and_height`: the extent of the particles
 within Δx of the wall, i.e. the wetted footprint between the two contact lines), d_max, d_min,
 w_max, w at T(d_min) and the recession w_max − min w afterwards, the closest pair, Δt, steps and
 wall time; a run that fails records its error instead. Runs already in PREFIX.json with the same key (Δx, DIV, tag) are kept. Writes
@@ -30,6 +30,7 @@ import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 
+from vesph_jax.config import SolverConfig  # noqa: E402
 from vesph_jax.drop_run import SOLVER_CHOICES, RunOptions, choose_dt, run_drop  # noqa: E402
 from vesph_jax.integrator import SimulationError  # noqa: E402
 from vesph_jax.timestep import steps_per_interval  # noqa: E402
@@ -40,7 +41,7 @@ def one(dx: float, div: float, solver: dict) -> dict:
     if div != 1:
         # the automatic Δt of this Δx as `run_drop` takes it (the bound, fitted to the saves)
         scene = base.drop()
-        bound = choose_dt(base, scene, solver.get("h_factor", 1.5) * dx)[0]
+        bound = choose_dt(base, scene, solver.get("h_factor", SolverConfig.h_factor) * dx)[0]
         dt_auto = steps_per_interval(base.save_every * scene.time_scale, bound)[1]
         base = dataclasses.replace(base, dt=dt_auto / div)
     t0 = time.perf_counter()

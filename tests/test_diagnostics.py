@@ -22,8 +22,7 @@ def block(nx: int, ny: int, lift: float = 0.0):
 
 def test_block_on_the_wall():
     x, y = block(21, 5)
-    w = diagnostics.contact_width(x[None], y[None], d0=D0, dx=DX, h=H)
-    d, hh, sizes = diagnostics.spread_and_height(x[None], y[None], d0=D0, dx=DX, h=H)
+    d, hh, sizes, w = diagnostics.spread_and_height(x[None], y[None], d0=D0, dx=DX, h=H)
     # the lowest row spans 20 Δx, as does the whole block
     np.testing.assert_allclose(w, [20 * DX / D0], rtol=1e-12)
     np.testing.assert_allclose(d, [20 * DX / D0], rtol=1e-12)
@@ -33,8 +32,7 @@ def test_block_on_the_wall():
 
 def test_lifted_block_has_no_contact_width():
     x, y = block(21, 5, lift=2 * DX)
-    w = diagnostics.contact_width(x[None], y[None], d0=D0, dx=DX, h=H)
-    _, hh, _ = diagnostics.spread_and_height(x[None], y[None], d0=D0, dx=DX, h=H)
+    _, hh, _, w = diagnostics.spread_and_height(x[None], y[None], d0=D0, dx=DX, h=H)
     assert np.isnan(w[0])
     np.testing.assert_allclose(hh, [2 * DX / D0], rtol=1e-12)
 
@@ -46,8 +44,7 @@ def test_a_stray_particle_on_the_wall_does_not_set_the_contact_width():
         xs.append((np.arange(nx) - (nx - 1) / 2) * DX)
         ys.append(np.full(nx, (j + 0.5) * DX))
     x, y = np.concatenate(xs + [np.array([15 * DX])]), np.concatenate(ys + [np.array([0.5 * DX])])
-    w = diagnostics.contact_width(x[None], y[None], d0=D0, dx=DX, h=H)
-    d, _, sizes = diagnostics.spread_and_height(x[None], y[None], d0=D0, dx=DX, h=H)
+    d, _, sizes, w = diagnostics.spread_and_height(x[None], y[None], d0=D0, dx=DX, h=H)
     np.testing.assert_allclose(w, [4 * DX / D0], rtol=1e-12)
     np.testing.assert_allclose(d, [10 * DX / D0], rtol=1e-12)
     assert sizes[0] == 5 + 7 + 9 + 11

@@ -53,12 +53,15 @@ def largest_cluster(x: np.ndarray, y: np.ndarray, link: float) -> np.ndarray:
 
 def spread_and_height(
     x: np.ndarray, y: np.ndarray, *, d0: float, dx: float, h: float, y_wall: float = 0.0
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """d(T), h(T) and cluster sizes for snapshots x, y of shape [n_save, n_fluid]."""
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """d(T), h(T), cluster sizes and the contact width w(T) for snapshots x, y of shape
+    [n_save, n_fluid] (module doc; w is NaN where no particle of the largest cluster lies within
+    Δx of the wall surface). One cluster search per snapshot serves all four."""
     ns = x.shape[0]
     d = np.empty(ns)
     hh = np.empty(ns)
     sizes = np.empty(ns, int)
+    w = np.full(ns, np.nan)
     for k in range(ns):
         good = np.isfinite(x[k]) & np.isfinite(y[k])
         xs, ys = x[k][good], y[k][good]
@@ -66,23 +69,10 @@ def spread_and_height(
         sizes[k] = int(mask.sum())
         d[k] = (xs[mask].max() - xs[mask].min()) / d0
         hh[k] = max((ys[mask].min() - 0.5 * dx - y_wall) / d0, 0.0)
-    return d, hh, sizes
-
-
-def contact_width(
-    x: np.ndarray, y: np.ndarray, *, d0: float, dx: float, h: float, y_wall: float = 0.0
-) -> np.ndarray:
-    """w(T) for snapshots x, y of shape [n_save, n_fluid] (module doc; NaN where no particle of
-    the largest cluster lies within Δx of the wall surface)."""
-    ns = x.shape[0]
-    w = np.full(ns, np.nan)
-    for k in range(ns):
-        good = np.isfinite(x[k]) & np.isfinite(y[k])
-        xs, ys = x[k][good], y[k][good]
-        mask = largest_cluster(xs, ys, 2.0 * h) & (ys - y_wall < dx)
-        if mask.any():
-            w[k] = (xs[mask].max() - xs[mask].min()) / d0
-    return w
+        wet = mask & (ys - y_wall < dx)
+        if wet.any():
+            w[k] = (xs[wet].max() - xs[wet].min()) / d0
+    return d, hh, sizes, w
 
 
 def contact_summary(T: np.ndarray, w: np.ndarray, T_d_min: float) -> dict:

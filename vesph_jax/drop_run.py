@@ -202,7 +202,7 @@ class DropResult:
     height: np.ndarray
     cluster_size: np.ndarray
     summary: dict
-    contact_width: np.ndarray  # w(T), units of d₀ (`diagnostics.contact_width`)
+    contact_width: np.ndarray  # w(T), units of d₀ (`diagnostics.spread_and_height`)
     fields: (
         dict  # [n_save, n_fluid of the whole drop] (with mirror_x: the real half, then the images)
     )
@@ -380,13 +380,10 @@ def run_drop(
         res = res._replace(fields=fields, monitor=monitor, t=t_all, n_steps=nsp * n_saves)
     wall = time.perf_counter() - t0
     T = res.t / scene.time_scale
-    spread, height, sizes = diagnostics.spread_and_height(
+    spread, height, sizes, contact = diagnostics.spread_and_height(
         res.fields["x"], res.fields["y"], d0=scene.d0, dx=scene.dx, h=cfg.h
     )
     summ = diagnostics.summary(T, spread, height, dx=scene.dx, d0=scene.d0)
-    contact = diagnostics.contact_width(
-        res.fields["x"], res.fields["y"], d0=scene.d0, dx=scene.dx, h=cfg.h
-    )
     summ.update(diagnostics.contact_summary(T, contact, summ["T_d_min"]))
     mon = res.monitor
     summ.update(monitor_summary(mon, scene), elastic_wave_speed_over_c=_ce_over_c(scene))

@@ -460,7 +460,7 @@ class ProgressFile:
         gs = f.create_group("series")
         from . import diagnostics
 
-        sp, hh, _ = diagnostics.spread_and_height(
+        sp, hh, _, _ = diagnostics.spread_and_height(
             np.asarray(first["x"])[None],
             np.asarray(first["y"])[None],
             d0=scene.d0,
@@ -494,7 +494,7 @@ class ProgressFile:
             ds.resize(ds.shape[0] + n_new, axis=0)
             ds[-n_new:] = np.asarray(snaps[k])
         T_new = np.asarray(snaps["t"], np.float64) / self.scene.time_scale
-        sp, hh, _ = diagnostics.spread_and_height(
+        sp, hh, _, _ = diagnostics.spread_and_height(
             np.asarray(snaps["x"]),
             np.asarray(snaps["y"]),
             d0=self.scene.d0,

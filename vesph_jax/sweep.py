@@ -166,7 +166,7 @@ def run_sweep(
     T = res.t / base.time_scale
     spreads, heights, summaries = [], [], []
     for k in range(len(members)):
-        sp, hh, _ = diagnostics.spread_and_height(
+        sp, hh, _, _ = diagnostics.spread_and_height(
             res.fields["x"][k], res.fields["y"][k], d0=base.d0, dx=base.dx, h=cfg.h
         )
         s = diagnostics.summary(T, sp, hh, dx=base.dx, d0=base.d0)
