@@ -17,11 +17,22 @@ change sign the convergence is oscillatory and no order is given. The Richardson
 f₃ + (f₃ − f₂)/((h₂/h₃)ᵖ − 1), and its error bar Roache's grid convergence index
 GCI = 1.25 |f₃ − f₂| / ((h₂/h₃)ᵖ − 1) (Roache, J. Fluids Eng. 116 (1994) 405).
 Writes ``benchmarks/results/drop_convergence_<case>.json`` and ``.png``.
+
+Ensembles (is a non-monotone ladder a real oscillation, or within the run-to-run scatter?):
+
+    python benchmarks/drop_convergence.py --case validation --dx 2.5e-4 --eps 1e-4 --seeds 0 1 2 3
+
+runs the same case with Gaussian noise of standard deviation ε Δx on every fluid particle's
+initial x and y (seeded, mirror-symmetric as in `perturbation_sensitivity.py`) and appends to
+``drop_convergence_<case>_ensemble.json``. The report gives, per Δx, the ensemble mean ± standard
+error of d_max, d_min and h_max, whether consecutive means differ by more than twice their
+combined standard error, and the observed order of the means where they are monotone.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import itertools
 import json
 import math
@@ -72,7 +83,30 @@ def observed_order(h, f):
     return p, ext, gci
 
 
-def run(case, dx):
+@contextlib.contextmanager
+def perturbed_lattice(eps: float, seed: int):
+    """Patch the drop's initial lattice with N(0, (ε Δx)²) noise on the fluid x, y (the real half
+    only under mirror symmetry, so the noise is symmetric); ε = 0 leaves the lattice exact."""
+    from vesph_jax.scenes import drop as drop_scene
+
+    lattice = drop_scene.DropImpact.lattice
+
+    def perturbed(self):
+        (fx, fy), wall = lattice(self)
+        rng = np.random.default_rng(seed)
+        if eps > 0:
+            fx = fx + eps * self.dx * rng.standard_normal(fx.size)
+            fy = fy + eps * self.dx * rng.standard_normal(fy.size)
+        return (fx, fy), wall
+
+    drop_scene.DropImpact.lattice = perturbed
+    try:
+        yield
+    finally:
+        drop_scene.DropImpact.lattice = lattice
+
+
+def run(case, dx, eps: float = 0.0, seed: int = 0):
     from vesph_jax.drop_run import RunOptions, run_drop
 
     c = CASES[case]
@@ -87,9 +121,12 @@ def run(case, dx):
         solver=dict(c["solver"]),
     )
     t0 = time.perf_counter()
-    r = run_drop(opts)
+    with perturbed_lattice(eps, seed):
+        r = run_drop(opts)
     return {
         "dx": dx,
+        "eps": eps,
+        "seed": seed,
         "n_fluid": int(r.fields["x"].shape[1]),
         "summary": {k: r.summary[k] for k in QUANTITIES + ("min_pair_over_dx", "bounce")},
         "dt": r.dt,
@@ -140,6 +177,72 @@ def report(case, data):
     return "\n".join(lines), by_triplet
 
 
+def ensemble_report(case, data):
+    """Per Δx: mean ± standard error over the ensemble; consecutive differences against twice
+    their combined standard error; the observed order of the means for every three Δx."""
+    by_dx: dict[float, list] = {}
+    for r in data["runs"]:
+        by_dx.setdefault(r["dx"], []).append(r)
+    dxs = sorted(by_dx, reverse=True)
+    lines = [f"case {case}, ensembles: " + json.dumps(CASES[case])]
+    lines.append(
+        f"{'dx [m]':>9s} {'n':>2s} {'eps':>7s} "
+        + " ".join(f"{q + ' mean ± s.e. (s.d.)':>30s}" for q in QUANTITIES)
+    )
+    stats = {}
+    for dx in dxs:
+        rs = by_dx[dx]
+        n = len(rs)
+        st = {"n": n, "seeds": [r["seed"] for r in rs], "eps": sorted({r["eps"] for r in rs})}
+        cells = []
+        for q in QUANTITIES:
+            f = np.array([r["summary"][q] for r in rs], dtype=float)
+            sd = float(f.std(ddof=1)) if n > 1 else math.nan
+            st[q] = {
+                "mean": float(f.mean()),
+                "sd": sd,
+                "se": sd / math.sqrt(n),
+                "values": f.tolist(),
+            }
+            cells.append(f"{f.mean():.4f} ± {sd / math.sqrt(n):.4f} ({sd:.4f})")
+        stats[f"{dx:g}"] = st
+        lines.append(
+            f"{dx:9.2e} {n:2d} {','.join(f'{e:g}' for e in st['eps']):>7s} "
+            + " ".join(f"{c:>30s}" for c in cells)
+        )
+    steps = {}
+    for a, b in zip(dxs[:-1], dxs[1:], strict=True):
+        key = f"{a:g} -> {b:g}"
+        steps[key] = {}
+        parts = []
+        for q in QUANTITIES:
+            sa, sb = stats[f"{a:g}"][q], stats[f"{b:g}"][q]
+            d = sb["mean"] - sa["mean"]
+            se = math.hypot(sa["se"], sb["se"])
+            sig = bool(abs(d) > 2 * se)
+            steps[key][q] = {"difference": d, "combined_se": se, "beyond_2se": sig}
+            parts.append(f"{q} {d:+.4f} (2 s.e. {2 * se:.4f}: {'beyond' if sig else 'within'})")
+        lines.append(f"Δx {key}: " + "; ".join(parts))
+    orders = {}
+    for three in itertools.combinations(dxs, 3):
+        key = ", ".join(f"{v:g}" for v in three)
+        orders[key] = {}
+        for q in QUANTITIES:
+            f = [stats[f"{v:g}"][q]["mean"] for v in three]
+            o = observed_order(list(three), f)
+            if o is None:
+                orders[key][q] = {"order": None, "note": "means not monotone", "f": f}
+                lines.append(f"  {key}: {q} means not monotone: {np.round(f, 4).tolist()}")
+            else:
+                p, ext, gci = o
+                orders[key][q] = {"order": p, "richardson": ext, "gci": gci, "f": f}
+                lines.append(
+                    f"  {key}: {q} means {np.round(f, 4).tolist()}, observed order {p:.2f}, "
+                    f"Richardson {ext:.4f} ± {gci:.4f}"
+                )
+    return "\n".join(lines), {"stats": stats, "steps": steps, "orders": orders}
+
+
 def plot(case, data):
     import matplotlib
 
@@ -175,7 +278,16 @@ def main(argv=None):
     ap.add_argument("--case", choices=sorted(CASES), default="validation")
     ap.add_argument("--dx", type=float, nargs="*", default=[4e-4, 2.5e-4, 1.6e-4])
     ap.add_argument("--report", action="store_true", help="no runs: table and figure only")
+    ap.add_argument(
+        "--eps",
+        type=float,
+        default=None,
+        help="ensemble mode: initial noise ε Δx (runs go to drop_convergence_<case>_ensemble.json)",
+    )
+    ap.add_argument("--seeds", type=int, nargs="*", default=[0], help="ensemble seeds")
     args = ap.parse_args(argv)
+    if args.eps is not None:
+        return ensemble_main(args, argv)
     out = RESULTS / f"drop_convergence_{args.case}.json"
     data = json.loads(out.read_text()) if out.exists() else {"runs": []}
     data["case"] = CASES[args.case]
@@ -201,6 +313,37 @@ def main(argv=None):
     out.write_text(json.dumps(data))
     print(text)
     plot(args.case, data)
+
+
+def ensemble_main(args, argv):
+    if not (math.isfinite(args.eps) and args.eps >= 0):
+        raise SystemExit(f"--eps must be a finite number >= 0, got {args.eps}")
+    out = RESULTS / f"drop_convergence_{args.case}_ensemble.json"
+    data = json.loads(out.read_text()) if out.exists() else {"runs": [], "commands": []}
+    data["case"] = CASES[args.case]
+    command = "python benchmarks/drop_convergence.py " + " ".join(argv or [])
+    if not args.report:
+        for dx in args.dx:
+            for seed in args.seeds:
+                done = any(
+                    math.isclose(r["dx"], dx) and r["eps"] == args.eps and r["seed"] == seed
+                    for r in data["runs"]
+                )
+                if done:
+                    continue
+                rec = run(args.case, dx, args.eps, seed)
+                data["runs"].append(rec)
+                if data["commands"][-1:] != [command]:
+                    data["commands"].append(command)
+                data["date"] = time.strftime("%Y-%m-%d %H:%M:%S")
+                out.write_text(json.dumps(data))
+                print(
+                    f"dx {dx:g} seed {seed}: {rec['summary']} ({rec['wall_s']:.0f} s)", flush=True
+                )
+    text, rep = ensemble_report(args.case, data)
+    data["report"] = rep
+    out.write_text(json.dumps(data))
+    print(text)
 
 
 if __name__ == "__main__":

@@ -22,8 +22,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import numpy as np
-
 OUT = Path(__file__).parent / "results" / "perturbation_sensitivity.json"
 
 
@@ -37,29 +35,17 @@ def run(
     dx: float,
     solver: dict | None = None,
 ) -> dict:
+    from drop_convergence import perturbed_lattice  # the sibling script (sys.path[0])
+
     from vesph_jax.drop_run import RunOptions, run_drop
-    from vesph_jax.scenes import drop as drop_scene
 
-    lattice = drop_scene.DropImpact.lattice
-
-    def perturbed(self):
-        (fx, fy), wall = lattice(self)
-        rng = np.random.default_rng(seed)
-        if eps > 0:
-            fx = fx + eps * self.dx * rng.standard_normal(fx.size)
-            fy = fy + eps * self.dx * rng.standard_normal(fy.size)
-        return (fx, fy), wall
-
-    drop_scene.DropImpact.lattice = perturbed
     dt_opt = dt if dt in ("auto", "paper") else float(dt)
-    try:
+    with perturbed_lattice(eps, seed):
         r = run_drop(
             RunOptions(
                 dx=dx, precision=precision, dt=dt_opt, solver={"mirror_x": mirror, **(solver or {})}
             )
         )
-    finally:
-        drop_scene.DropImpact.lattice = lattice
     s = r.summary
     return dict(
         eps=eps,

@@ -91,3 +91,41 @@ def test_too_large_time_step_fails_loudly(tmp_path):
         assert e.value.cause in str(f.attrs["status"])
         for k in ("x", "y", "vx", "rho", "txx"):
             assert np.all(np.isfinite(f["particles"][k][()])), k
+
+
+def test_speed_above_the_bound_warns_with_the_courant_number(drop):
+    """A bound below the drop's own speed: the run finishes, and its warning gives the maximum
+    speed and the acoustic Courant number Δt (c + |v|max)/h it reached, recomputed here from the
+    run's monitor (spec §5: the automatic Δt sets it to 0.25 at the bound)."""
+    scene, cfg, st, prm, dt, _, sim = drop
+    bound = 0.5 * scene.impact_speed
+    res = sim.simulate(st, prm, dt=dt, steps_per_save=25, n_saves=4, v_bound=bound)
+    vmax = float(res.monitor["vmax"].max())
+    assert vmax > bound
+    (text,) = [w for w in res.warnings if w.startswith("speed exceeded")]
+    assert f"max {vmax:.4g} m/s" in text
+    assert f"reached {dt * (float(prm.c) + vmax) / cfg.h:.3f}" in text
+    quiet = sim.simulate(st, prm, dt=dt, steps_per_save=25, n_saves=4, v_bound=10 * vmax)
+    assert not [w for w in quiet.warnings if w.startswith("speed exceeded")]
+
+
+def test_exceeded_bound_names_the_factor_that_covers_it():
+    """A drop that hits the wall at once, with the bound at the impact speed: the jet exceeds it,
+    and the run names the `v_bound_factor` (rounded up to 0.1) that covers its speeds."""
+    import math
+
+    opts = RunOptions(
+        dx=1e-3,
+        t_end=0.3,
+        save_every=0.1,
+        precision="float64",
+        v_bound_factor=1.0,
+        scene=dict(wall_half_width=1.2, height=0.56, top=2.0),
+    )
+    res = run_drop(opts)
+    vmax = float(res.monitor["vmax"].max())
+    assert vmax > res.scene.impact_speed
+    need = math.ceil(10 * vmax / res.scene.impact_speed) / 10
+    assert any(f"--set v_bound_factor={need:g} would cover" in w for w in res.warnings), (
+        res.warnings
+    )

@@ -356,7 +356,14 @@ class BatchSimulator:
         warn = np.asarray(mons.warn)
         c = np.asarray(prms.c)
         warnings = [
-            it.warning_texts(int(warn[k]), float(monitor["vmax"][k].max()), v_bound, float(c[k]))
+            it.warning_texts(
+                int(warn[k]),
+                float(monitor["vmax"][k].max()),
+                float(v_bound),
+                float(c[k]),
+                dt=float(dt),
+                h=cfg.h,
+            )
             for k in range(b)
         ]
         return BatchResult(

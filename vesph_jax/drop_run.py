@@ -393,6 +393,14 @@ def run_drop(
         res.fields, rho0=scene.rho0, dx=scene.dx, g=scene.g, eta_p=(1 - scene.beta) * eta0, lam=lam
     )
     warnings = list(res.warnings)
+    vmax = float(np.max(mon["vmax"])) if mon["vmax"].size else 0.0
+    if vmax > dt_info["v_bound"]:
+        # the bound is v_bound_factor × the impact speed: say which factor covers this run
+        need = math.ceil(10 * vmax / scene.impact_speed) / 10
+        warnings.append(
+            f"v_bound_factor = {opts.v_bound_factor:g} set the bound; --set v_bound_factor={need:g}"
+            " would cover this run's speeds (a smaller automatic dt, more steps)"
+        )
     if dt_info["exceeded"]:
         warnings.append(f"dt = {dt:.4g} s exceeds the stability limit(s) {dt_info['exceeded']}")
     dt_info.update(dt=dt, steps_per_save=nsp)

@@ -90,14 +90,31 @@ ERROR_NAMES = {
 }
 
 
-def warning_texts(warn: int, vmax: float, v_bound: float, c: float) -> list[str]:
-    """The run's warnings from its sticky warning bits, max speed [m/s], bound and sound speed."""
+def warning_texts(
+    warn: int,
+    vmax: float,
+    v_bound: float,
+    c: float,
+    *,
+    dt: float | None = None,
+    h: float | None = None,
+) -> list[str]:
+    """The run's warnings from its sticky warning bits, max speed [m/s], bound and sound speed
+    [m/s]; with the step `dt` [s] and smoothing length `h` [m] the speed warning also gives the
+    acoustic Courant number Δt (c + |v|max)/h the run reached (the automatic Δt sets it to 0.25
+    at the bound, `timestep.stability_limits`)."""
     out = []
     if warn & WARN_SPEED:
-        out.append(
+        text = (
             f"speed exceeded the a-priori bound {v_bound:.4g} m/s used for the time step "
             f"(max {vmax:.4g} m/s)"
         )
+        if dt is not None and h is not None:
+            text += (
+                f"; the acoustic Courant number dt (c + |v|max) / h reached "
+                f"{dt * (c + vmax) / h:.3f} (the automatic dt takes 0.25 at the bound)"
+            )
+        out.append(text)
     if warn & WARN_MACH:
         out.append(f"Mach number above 0.1 (max {vmax / c:.3f})")
     return out
@@ -875,7 +892,14 @@ class Simulator:
             )
             for name in Monitor._fields
         }
-        warnings = warning_texts(int(mon.warn), float(monitor["vmax"].max()), v_bound, float(prm.c))
+        warnings = warning_texts(
+            int(mon.warn),
+            float(monitor["vmax"].max()),
+            float(v_bound),
+            float(prm.c),
+            dt=float(dt),
+            h=cfg.h,
+        )
         return RunResult(
             t=t,
             fields=fields,
