@@ -7,7 +7,8 @@ Each run is the validation case (Re = 5, Wi = 1, β = 0.1, T from 0 to 6, float6
 0.05) at Δx:DIV, with Δt = Δt_auto/DIV (Δt_auto: the automatic step at that Δx). Per run: d(T)
 and the contact width w(T) (`vesph_jax.diagnostics.spread_and_height`: the extent of the particles
 within Δx of the wall, i.e. the wetted footprint between the two contact lines), d_max, d_min,
-w_max, w at T(d_min) and the recession w_max − min w afterwards, the closest pair, Δt, steps and
+w_max, w at T(d_min) and the recession w_max − min w afterwards, the closest pair (overall and per
+save interval), Δt, steps and
 wall time; a run that fails records its error instead. Runs already in PREFIX.json with the same key (Δx, DIV, tag) are kept. Writes
 PREFIX.json and PREFIX.png.
 """
@@ -57,6 +58,8 @@ def one(dx: float, div: float, solver: dict) -> dict:
         steps=r.n_steps,
         w_recession=s["w_recession"],
         min_pair_over_dx=s["min_pair_over_dx"],
+        # per save interval (entry k ends at T[k + 1]): where in the run the closest pair occurs
+        min_pair_series=(np.asarray(r.monitor["min_pair"]) / dx).tolist(),
         wall_s=wall,
         T=r.T.tolist(),
         spread=r.spread.tolist(),

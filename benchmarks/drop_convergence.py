@@ -85,8 +85,11 @@ def observed_order(h, f):
 
 @contextlib.contextmanager
 def perturbed_lattice(eps: float, seed: int):
-    """Patch the drop's initial lattice with N(0, (ε Δx)²) noise on the fluid x, y (the real half
-    only under mirror symmetry, so the noise is symmetric); ε = 0 leaves the lattice exact."""
+    """Patch the drop's initial lattice with N(0, (ε Δx)²) noise on the fluid x, y; ε = 0 leaves
+    it exact. Under mirror symmetry the scene keeps the (perturbed) particles at x > 0 and adds
+    their images, so the noise is symmetric; ε must be ≪ 0.5 so that no particle crosses x = 0."""
+    if not 0 <= eps < 0.1:
+        raise ValueError(f"eps must be in [0, 0.1) (noise in units of Δx), got {eps!r}")
     from vesph_jax.scenes import drop as drop_scene
 
     lattice = drop_scene.DropImpact.lattice
@@ -177,39 +180,34 @@ def report(case, data):
     return "\n".join(lines), by_triplet
 
 
-def ensemble_report(case, data):
-    """Per Δx: mean ± standard error over the ensemble; consecutive differences against twice
-    their combined standard error; the observed order of the means for every three Δx."""
+def ensemble_report(case, data, eps):
+    """Per Δx: mean ± standard error over the ensemble of noise level `eps`; consecutive
+    differences against twice their combined standard error (not judged where a Δx has a single
+    run); the observed order of the means for every three Δx."""
     by_dx: dict[float, list] = {}
     for r in data["runs"]:
-        by_dx.setdefault(r["dx"], []).append(r)
+        if r["eps"] == eps:
+            by_dx.setdefault(r["dx"], []).append(r)
     dxs = sorted(by_dx, reverse=True)
-    lines = [f"case {case}, ensembles: " + json.dumps(CASES[case])]
+    lines = [f"case {case}, ensembles at eps = {eps:g}: " + json.dumps(CASES[case])]
     lines.append(
-        f"{'dx [m]':>9s} {'n':>2s} {'eps':>7s} "
+        f"{'dx [m]':>9s} {'n':>2s} "
         + " ".join(f"{q + ' mean ± s.e. (s.d.)':>30s}" for q in QUANTITIES)
     )
     stats = {}
     for dx in dxs:
         rs = by_dx[dx]
         n = len(rs)
-        st = {"n": n, "seeds": [r["seed"] for r in rs], "eps": sorted({r["eps"] for r in rs})}
+        st = {"n": n, "seeds": [r["seed"] for r in rs]}
         cells = []
         for q in QUANTITIES:
             f = np.array([r["summary"][q] for r in rs], dtype=float)
-            sd = float(f.std(ddof=1)) if n > 1 else math.nan
-            st[q] = {
-                "mean": float(f.mean()),
-                "sd": sd,
-                "se": sd / math.sqrt(n),
-                "values": f.tolist(),
-            }
-            cells.append(f"{f.mean():.4f} ± {sd / math.sqrt(n):.4f} ({sd:.4f})")
+            sd = float(f.std(ddof=1)) if n > 1 else None
+            se = None if sd is None else sd / math.sqrt(n)
+            st[q] = {"mean": float(f.mean()), "sd": sd, "se": se, "values": f.tolist()}
+            cells.append(f"{f.mean():.4f}" + ("" if sd is None else f" ± {se:.4f} ({sd:.4f})"))
         stats[f"{dx:g}"] = st
-        lines.append(
-            f"{dx:9.2e} {n:2d} {','.join(f'{e:g}' for e in st['eps']):>7s} "
-            + " ".join(f"{c:>30s}" for c in cells)
-        )
+        lines.append(f"{dx:9.2e} {n:2d} " + " ".join(f"{c:>30s}" for c in cells))
     steps = {}
     for a, b in zip(dxs[:-1], dxs[1:], strict=True):
         key = f"{a:g} -> {b:g}"
@@ -218,6 +216,10 @@ def ensemble_report(case, data):
         for q in QUANTITIES:
             sa, sb = stats[f"{a:g}"][q], stats[f"{b:g}"][q]
             d = sb["mean"] - sa["mean"]
+            if sa["se"] is None or sb["se"] is None:  # a single run at a Δx: no scatter
+                steps[key][q] = {"difference": d, "combined_se": None, "beyond_2se": None}
+                parts.append(f"{q} {d:+.4f} (a single run at a Δx: not judged)")
+                continue
             se = math.hypot(sa["se"], sb["se"])
             sig = bool(abs(d) > 2 * se)
             steps[key][q] = {"difference": d, "combined_se": se, "beyond_2se": sig}
@@ -231,8 +233,10 @@ def ensemble_report(case, data):
             f = [stats[f"{v:g}"][q]["mean"] for v in three]
             o = observed_order(list(three), f)
             if o is None:
-                orders[key][q] = {"order": None, "note": "means not monotone", "f": f}
-                lines.append(f"  {key}: {q} means not monotone: {np.round(f, 4).tolist()}")
+                flat = f[0] == f[1] or f[1] == f[2]
+                note = "means unchanged between two Δx" if flat else "means not monotone"
+                orders[key][q] = {"order": None, "note": note, "f": f}
+                lines.append(f"  {key}: {q} {note}: {np.round(f, 4).tolist()}")
             else:
                 p, ext, gci = o
                 orders[key][q] = {"order": p, "richardson": ext, "gci": gci, "f": f}
@@ -340,8 +344,9 @@ def ensemble_main(args, argv):
                 print(
                     f"dx {dx:g} seed {seed}: {rec['summary']} ({rec['wall_s']:.0f} s)", flush=True
                 )
-    text, rep = ensemble_report(args.case, data)
-    data["report"] = rep
+    text, rep = ensemble_report(args.case, data, args.eps)
+    data.setdefault("reports", {})[f"{args.eps:g}"] = rep
+    data.pop("report", None)
     out.write_text(json.dumps(data))
     print(text)
 

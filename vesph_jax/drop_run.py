@@ -377,7 +377,21 @@ def run_drop(
         fields = {k: np.concatenate([rst["particles"][k], res.fields[k][1:]]) for k in res.fields}
         monitor = {k: np.concatenate([rst["monitor_rows"][k], res.monitor[k]]) for k in res.monitor}
         t_all = np.concatenate([rst["t"] * scene.time_scale, res.t[1:]])
-        res = res._replace(fields=fields, monitor=monitor, t=t_all, n_steps=nsp * n_saves)
+        # the warning texts quote the maximum speed: take it over the whole run, not the resumed
+        # part only (the sticky warning bits carry over; the monitor rows did not)
+        from .integrator import warning_texts
+
+        texts = warning_texts(
+            int(np.bitwise_or.reduce(np.asarray(monitor["warn"]).astype(np.int64))),
+            float(np.max(monitor["vmax"])),
+            float(dt_info["v_bound"]),
+            float(scene.c),
+            dt=float(dt),
+            h=cfg.h,
+        )
+        res = res._replace(
+            fields=fields, monitor=monitor, t=t_all, n_steps=nsp * n_saves, warnings=texts
+        )
     wall = time.perf_counter() - t0
     T = res.t / scene.time_scale
     spread, height, sizes, contact = diagnostics.spread_and_height(
@@ -394,8 +408,9 @@ def run_drop(
     )
     warnings = list(res.warnings)
     vmax = float(np.max(mon["vmax"])) if mon["vmax"].size else 0.0
-    if vmax > dt_info["v_bound"]:
-        # the bound is v_bound_factor × the impact speed: say which factor covers this run
+    if vmax > dt_info["v_bound"] and opts.dt == "auto" and dt_info["active_limit"] == "acoustic":
+        # the bound is v_bound_factor × the impact speed and enters Δt through the acoustic
+        # limit: say which factor covers this run
         need = math.ceil(10 * vmax / scene.impact_speed) / 10
         warnings.append(
             f"v_bound_factor = {opts.v_bound_factor:g} set the bound; --set v_bound_factor={need:g}"

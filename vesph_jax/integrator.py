@@ -101,8 +101,9 @@ def warning_texts(
 ) -> list[str]:
     """The run's warnings from its sticky warning bits, max speed [m/s], bound and sound speed
     [m/s]; with the step `dt` [s] and smoothing length `h` [m] the speed warning also gives the
-    acoustic Courant number Δt (c + |v|max)/h the run reached (the automatic Δt sets it to 0.25
-    at the bound, `timestep.stability_limits`)."""
+    acoustic Courant number Δt (c + |v|max)/h the run reached (the automatic Δt keeps it at or
+    below 0.25 at the bound: exactly 0.25 where the acoustic limit is the active one,
+    `timestep.stability_limits`)."""
     out = []
     if warn & WARN_SPEED:
         text = (
@@ -112,7 +113,7 @@ def warning_texts(
         if dt is not None and h is not None:
             text += (
                 f"; the acoustic Courant number dt (c + |v|max) / h reached "
-                f"{dt * (c + vmax) / h:.3f} (the automatic dt takes 0.25 at the bound)"
+                f"{dt * (c + vmax) / h:.3f} (the automatic dt keeps it at or below 0.25 at the bound)"
             )
         out.append(text)
     if warn & WARN_MACH:
