@@ -5,10 +5,12 @@
     python benchmarks/drop_convergence.py --case validation --report    # table + figure only
 
 Each run is the spec's scene (§6) with the drop defaults (`vesph run` as is, float64, Δt from
-the stability limits), the validation case Re = 5, Wi = 1, β = 0.1 to T = 6, or Re = 0.2 (same
-Wi, β) to T = 8 with the released wall of the bouncing studies (`wall_suction = false`,
-`wall_adhesion = false`, `wall_normal_ghost = free`, `benchmarks/paper_sweeps.py`). Runs already
-in the JSON file are kept (the script is restartable per resolution).
+the stability limits): the validation case Re = 5, Wi = 1, β = 0.1 to T = 6 (`validation`: today's
+defaults, the released wall and v_bound_factor 4 of session 13; `validation_adami`: the Adami
+wall as is and v_bound_factor 1.5, the ladder of sessions 4–12), or Re = 0.2 (same Wi, β) to
+T = 8 with the released wall of the bouncing studies (`wall_suction = false`, `wall_adhesion =
+false`, `wall_normal_ghost = free`) and v_bound_factor 1.5 as when it ran. Runs already in the JSON
+file are kept (the script is restartable per resolution).
 
 For a quantity f at three resolutions h₁ > h₂ > h₃ (every three of the runs are reported; the
 finest three are the JSON's `estimates`, all of them `estimates_by_triplet`) the observed order p solves
@@ -42,14 +44,27 @@ from pathlib import Path
 import numpy as np
 
 RESULTS = Path(__file__).resolve().parent / "results"
+RELEASED_WALL = {"wall_suction": False, "wall_adhesion": False, "wall_normal_ghost": "free"}
 CASES = {
+    # the drop defaults (the released wall and v_bound_factor 4 since session 13)
     "validation": {"re": 5.0, "wi": 1.0, "beta": 0.1, "t_end": 6.0, "solver": {}},
+    # sessions 4–12's validation ladder: the Adami wall as is, the bound 1.5 × the impact speed
+    "validation_adami": {
+        "re": 5.0,
+        "wi": 1.0,
+        "beta": 0.1,
+        "t_end": 6.0,
+        "solver": {"wall_suction": True, "wall_adhesion": True, "wall_normal_ghost": "mirror"},
+        "v_bound_factor": 1.5,
+    },
+    # the bound pinned at its value when the ladder ran (8e-4 is acoustic-limited at 4)
     "re0.2": {
         "re": 0.2,
         "wi": 1.0,
         "beta": 0.1,
         "t_end": 8.0,
-        "solver": {"wall_suction": False, "wall_adhesion": False, "wall_normal_ghost": "free"},
+        "solver": dict(RELEASED_WALL),
+        "v_bound_factor": 1.5,
     },
 }
 QUANTITIES = ("d_max", "d_min", "h_max")
@@ -122,6 +137,7 @@ def run(case, dx, eps: float = 0.0, seed: int = 0):
         precision="float64",
         save_every=0.05,
         solver=dict(c["solver"]),
+        v_bound_factor=c.get("v_bound_factor", RunOptions.v_bound_factor),
     )
     t0 = time.perf_counter()
     with perturbed_lattice(eps, seed):

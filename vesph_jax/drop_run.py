@@ -91,7 +91,10 @@ class RunOptions:
         precision: "float32" or "float64".
         shifting: particle shifting on/off.
         save_every: save interval in units of d₀/V.
-        v_bound_factor: the a-priori velocity bound is this × the impact speed.
+        v_bound_factor: the a-priori velocity bound is this × the impact speed. The default 4
+            covers the first-contact jet of the validation case (3.5 / 3.7 / 3.8 × the impact
+            speed at Δx = 4e-4 / 2.5e-4 / 1.6e-4, session 13), so the acoustic limit holds
+            through the impact; 1.5 (sessions 1–12) let the jet reach a Courant number of 0.29.
         chunk_steps: steps per compiled chunk (progress and overflow checks per chunk).
         scene: overrides of `DropImpact` fields; solver: overrides of `SolverConfig` fields.
     """
@@ -105,7 +108,7 @@ class RunOptions:
     precision: str = "float32"
     shifting: bool = True
     save_every: float = 0.1
-    v_bound_factor: float = 1.5
+    v_bound_factor: float = 4.0
     chunk_steps: int = 2000
     scene: dict = dataclasses.field(default_factory=dict)
     solver: dict = dataclasses.field(default_factory=dict)
@@ -180,7 +183,20 @@ class RunOptions:
 #: at 4e-4 (tests/test_mirror.py: a coarse half and whole drop agree to 1e-12 of each field's
 #: scale through the start of the impact, and to 1e-7 after it, where the switching parts of the
 #: method amplify the round-off of their different summation orders).
+#: The wall is released (session 13; sessions 1–12 kept the Adami wall as is): no suction
+#: (p_w ≥ 0), no tensile wall-stress force, a free normal ghost velocity
+#: (benchmarks/results/README.md, "Bouncing: what holds the drop on the wall", session 2). The
+#: wall as is holds the drop at every Re (no bounce), and its contact lines barely recede, so the
+#: validation case's recoil minimum converges to d_min ≈ 1.97 (Richardson over 2.5e-4 / 1.6e-4 /
+#: 1e-4), above the published 1.736–1.833. Released, with v_bound_factor = 4, the validation case
+#: gives d_max / d_min / closest pair 2.254 / 1.747 / 0.519 Δx at Δx = 4e-4 and 2.286 / 1.718 /
+#: 0.504 Δx at 2.5e-4, and the Re sweep has no bounce at Re = 2 and rising bounces at Re = 1,
+#: 0.5, 0.2 ("Session 13"). `--set wall_suction=true --set wall_adhesion=true --set
+#: wall_normal_ghost=mirror` restores the wall as is.
 DROP_SOLVER_DEFAULTS = {
+    "wall_suction": False,
+    "wall_adhesion": False,
+    "wall_normal_ghost": "free",
     "shift_velocity": "relative",
     "wall_continuity": "wall",
     "artificial_stress": True,
