@@ -47,7 +47,9 @@ def _reference(conv, q):
 #: fused row sums of session 8: the same solution as session 8 to round-off, a slower step), and
 #: the whole drop of session 4 (all float64, stable Δt)
 LADDERS = (
-    ("drop_convergence_validation.json", "Δx, half drop (default)"),
+    # the wall as is and the bound 1.5 (the defaults of sessions 1–12; session 13's defaults
+    # have no converged reference yet: their ladder is not monotone)
+    ("drop_convergence_validation_adami.json", "Δx, half drop (Adami wall as is, sessions 9–12)"),
     (
         "drop_convergence_validation_s8_half.json",
         "Δx, half drop (session 8: first-order step, α = 0.1)",
