@@ -94,7 +94,8 @@ class RunOptions:
         v_bound_factor: the a-priori velocity bound is this × the impact speed. The default 4
             covers the first-contact jet of the validation case (3.5 / 3.7 / 3.8 × the impact
             speed at Δx = 4e-4 / 2.5e-4 / 1.6e-4, session 13), so the acoustic limit holds
-            through the impact; 1.5 (sessions 1–12) let the jet reach a Courant number of 0.29.
+            through the impact; 1.5 (sessions 1–12) let the jet reach a Courant number of 0.29 at
+            Δx = 4e-4.
         chunk_steps: steps per compiled chunk (progress and overflow checks per chunk).
         scene: overrides of `DropImpact` fields; solver: overrides of `SolverConfig` fields.
     """
@@ -173,7 +174,7 @@ class RunOptions:
 #: With the second-order step (`time_scheme="midpoint"`, session 9) the impact paired particles
 #: at the spreading edge (min pair 0.455 Δx at T ≈ 1.4, every run of an ensemble of six) at
 #: α = 0.1: the first-order step had damped that at the automatic Δt, and it paired them as
-#: well at the paper's Δt (0.459 Δx). α = 0.3 keeps the pairs apart at Δx = 4e-4 (0.52–0.54 Δx,
+#: well at the paper's Δt (0.459 Δx). α = 0.3 keeps the pairs apart at Δx = 4e-4 (the wall as is; 0.52–0.54 Δx,
 #: six runs; α = 0.2: 0.54 in one run), with d_max 2.252 (single runs on the exact lattice;
 #: α = 0.1: 2.277, α = 0.2: 2.291);
 #: at Δx = 2.5e-4 α = 0.3 gives d_max 2.269 and min pair 0.472 Δx in the recoil (α = 0.2:
@@ -190,8 +191,8 @@ class RunOptions:
 #: validation case's recoil minimum converges to d_min ≈ 1.97 (Richardson over 2.5e-4 / 1.6e-4 /
 #: 1e-4), above the published 1.736–1.833. Released, with v_bound_factor = 4, the validation case
 #: gives d_max / d_min / closest pair 2.254 / 1.747 / 0.519 Δx at Δx = 4e-4 and 2.286 / 1.718 /
-#: 0.504 Δx at 2.5e-4 (0.494 Δx in a run at a 0.3 % smaller Δt), and the Re sweep has no bounce
-#: at Re = 2 and rising bounces at Re = 1, 0.5, 0.2 ("Session 13"). `--set wall_suction=true --set wall_adhesion=true --set
+#: 0.504 Δx at 2.5e-4 (0.494 Δx in a run at a 0.3 % smaller Δt; 0.425 Δx at 1.6e-4), and the
+#: Re sweep has no bounce at Re = 2 and rising bounces at Re = 1, 0.5, 0.2 ("Session 13"). `--set wall_suction=true --set wall_adhesion=true --set
 #: wall_normal_ghost=mirror` restores the wall as is.
 DROP_SOLVER_DEFAULTS = {
     "wall_suction": False,
