@@ -98,6 +98,23 @@ def observed_order(h, f):
     return p, ext, gci
 
 
+def order_estimate(h, f) -> tuple[dict, str]:
+    """`observed_order` of three (h, f) pairs as a JSON entry and a report line."""
+    o = observed_order(h, f)
+    vals = np.round(f, 4).tolist()
+    if o is None:
+        if len(set(f)) == 1:
+            note = "the same at every Δx"
+        elif f[0] == f[1] or f[1] == f[2]:
+            note = "unchanged between two Δx"
+        else:
+            note = "not monotone"
+        return {"order": None, "note": note, "f": f, "dx": h}, f"{note}: {vals}"
+    p, ext, gci = o
+    entry = {"order": p, "richardson": ext, "gci": gci, "f": f, "dx": h}
+    return entry, f"{vals}, observed order {p:.2f}, Richardson {ext:.4f} ± {gci:.4f}"
+
+
 @contextlib.contextmanager
 def perturbed_lattice(eps: float, seed: int):
     """Patch the drop's initial lattice with N(0, (ε Δx)²) noise on the fluid x, y; ε = 0 leaves
@@ -178,20 +195,8 @@ def report(case, data):
         lines.append(f"Δx = {key}:")
         est = {}
         for q in QUANTITIES:
-            f = [r["summary"][q] for r in three]
-            o = observed_order(h, f)
-            if o is None:
-                same = len(set(f)) == 1
-                note = "the same at every Δx" if same else "not monotone"
-                est[q] = {"order": None, "note": note, "f": f, "dx": h}
-                lines.append(f"  {q}: {note}: {np.round(f, 4).tolist()}")
-            else:
-                p, ext, gci = o
-                est[q] = {"order": p, "richardson": ext, "gci": gci, "f": f, "dx": h}
-                lines.append(
-                    f"  {q}: {np.round(f, 4).tolist()}, observed order {p:.2f}, "
-                    f"Richardson {ext:.4f} ± {gci:.4f}"
-                )
+            est[q], text = order_estimate(h, [r["summary"][q] for r in three])
+            lines.append(f"  {q}: {text}")
         by_triplet[key] = est
     return "\n".join(lines), by_triplet
 
@@ -247,19 +252,8 @@ def ensemble_report(case, data, eps):
         orders[key] = {}
         for q in QUANTITIES:
             f = [stats[f"{v:g}"][q]["mean"] for v in three]
-            o = observed_order(list(three), f)
-            if o is None:
-                flat = f[0] == f[1] or f[1] == f[2]
-                note = "means unchanged between two Δx" if flat else "means not monotone"
-                orders[key][q] = {"order": None, "note": note, "f": f}
-                lines.append(f"  {key}: {q} {note}: {np.round(f, 4).tolist()}")
-            else:
-                p, ext, gci = o
-                orders[key][q] = {"order": p, "richardson": ext, "gci": gci, "f": f}
-                lines.append(
-                    f"  {key}: {q} means {np.round(f, 4).tolist()}, observed order {p:.2f}, "
-                    f"Richardson {ext:.4f} ± {gci:.4f}"
-                )
+            orders[key][q], text = order_estimate(list(three), f)
+            lines.append(f"  {key}: {q} means {text}")
     return "\n".join(lines), {"stats": stats, "steps": steps, "orders": orders}
 
 

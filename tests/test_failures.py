@@ -96,7 +96,7 @@ def test_too_large_time_step_fails_loudly(tmp_path):
 def test_speed_above_the_bound_warns_with_the_courant_number(drop):
     """A bound below the drop's own speed: the run finishes, and its warning gives the maximum
     speed and the acoustic Courant number Δt (c + |v|max)/h it reached, recomputed here from the
-    run's monitor (spec §5: the automatic Δt sets it to 0.25 at the bound)."""
+    run's monitor (spec §5: the automatic Δt keeps it at or below 0.25 at the bound)."""
     scene, cfg, st, prm, dt, _, sim = drop
     bound = 0.5 * scene.impact_speed
     res = sim.simulate(st, prm, dt=dt, steps_per_save=25, n_saves=4, v_bound=bound)

@@ -174,8 +174,8 @@ class RunOptions:
 #: With the second-order step (`time_scheme="midpoint"`, session 9) the impact paired particles
 #: at the spreading edge (min pair 0.455 Δx at T ≈ 1.4, every run of an ensemble of six) at
 #: α = 0.1: the first-order step had damped that at the automatic Δt, and it paired them as
-#: well at the paper's Δt (0.459 Δx). α = 0.3 keeps the pairs apart at Δx = 4e-4 (the wall as is; 0.52–0.54 Δx,
-#: six runs; α = 0.2: 0.54 in one run), with d_max 2.252 (single runs on the exact lattice;
+#: well at the paper's Δt (0.459 Δx). α = 0.3 keeps the pairs apart at Δx = 4e-4 (the wall as
+#: is; 0.52–0.54 Δx, six runs; α = 0.2: 0.54 in one run), with d_max 2.252 (single runs on the exact lattice;
 #: α = 0.1: 2.277, α = 0.2: 2.291);
 #: at Δx = 2.5e-4 α = 0.3 gives d_max 2.269 and min pair 0.472 Δx in the recoil (α = 0.2:
 #: 2.299 and 0.417) (benchmarks/results/README.md, "Session 9").
@@ -192,9 +192,9 @@ class RunOptions:
 #: 1e-4), above the published 1.736–1.833. Released, with v_bound_factor = 4, the validation case
 #: gives d_max / d_min / closest pair 2.254 / 1.747 / 0.519 Δx at Δx = 4e-4 and 2.286 / 1.718 /
 #: 0.504 Δx at 2.5e-4 (over six 2.5e-4 runs d_min 1.686–1.733 and closest pair 0.494–0.516 Δx,
-#: at the acceptance edges; 0.425 Δx at 1.6e-4), and the
-#: Re sweep has no bounce at Re = 2 and rising bounces at Re = 1, 0.5, 0.2 ("Session 13"). `--set wall_suction=true --set wall_adhesion=true --set
-#: wall_normal_ghost=mirror` restores the wall as is.
+#: at the acceptance edges; 0.425 Δx at 1.6e-4), and the Re sweep has no bounce at Re = 2 and
+#: rising bounces at Re = 1, 0.5, 0.2 ("Session 13"). `--set wall_suction=true --set
+#: wall_adhesion=true --set wall_normal_ghost=mirror` restores the wall as is.
 DROP_SOLVER_DEFAULTS = {
     "wall_suction": False,
     "wall_adhesion": False,
@@ -425,7 +425,7 @@ def run_drop(
         res.fields, rho0=scene.rho0, dx=scene.dx, g=scene.g, eta_p=(1 - scene.beta) * eta0, lam=lam
     )
     warnings = list(res.warnings)
-    vmax = float(np.max(mon["vmax"])) if mon["vmax"].size else 0.0
+    vmax = float(np.max(mon["vmax"]))
     if vmax > dt_info["v_bound"] and opts.dt == "auto" and dt_info["active_limit"] == "acoustic":
         # the bound is v_bound_factor × the impact speed and enters Δt through the acoustic
         # limit: say which factor covers this run
