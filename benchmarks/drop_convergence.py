@@ -48,6 +48,14 @@ RELEASED_WALL = {"wall_suction": False, "wall_adhesion": False, "wall_normal_gho
 CASES = {
     # the drop defaults (the released wall and v_bound_factor 4 since session 13)
     "validation": {"re": 5.0, "wi": 1.0, "beta": 0.1, "t_end": 6.0, "solver": {}},
+    # session 14: the defaults with one shift velocity scale for every particle, max |v_j − v̄|
+    "validation_rmax": {
+        "re": 5.0,
+        "wi": 1.0,
+        "beta": 0.1,
+        "t_end": 6.0,
+        "solver": {"shift_velocity": "relative_max"},
+    },
     # sessions 4–12's validation ladder: the Adami wall as is, the bound 1.5 × the impact speed
     "validation_adami": {
         "re": 5.0,

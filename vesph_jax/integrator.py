@@ -301,18 +301,20 @@ def shift(st: ParticleState, rates: Rates, prm: FluidParams, cfg: SolverConfig, 
     δr = −A h |v| Δt ∇C (interior), −A h |v| Δt (I − n⊗n) ∇C at the surface and in the band,
     |δr| ≤ shift_cap Δx; then φ ← φ + δr·∇φ for v, ρ, τ (spec §4). ∇C and n are this step's
     pass 1's (at x^{n+½} with `time_scheme="midpoint"`, at x^{n+1} with "end"); |v| is
-    |v^{n+1}| or |v^{n+1} − v̄| (`shift_velocity`). ∇v is the pass-1
+    |v^{n+1}|, |v^{n+1} − v̄| or its maximum over the fluid (`shift_velocity`). ∇v is the pass-1
     velocity gradient k (of v^{n+½}, B-corrected when `gradient_correction` is on); ∇ρ and ∇τ are
     the uncorrected pass-2 sums of ρ^{n+1} and τ^{n+1}.
     """
     p1, p2 = rates.p1, rates.p2
     vx, vy = st.vx, st.vy
-    if cfg.shift_velocity == "relative":
+    if cfg.shift_velocity in ("relative", "relative_max"):
         nf = cfg.n_fluid
         # the mean over the represented system: with mirror images the mean v_x is 0
         mvx = 0.0 if cfg.mirror_x else jnp.sum(jnp.where(fluid, vx, 0.0)) / nf
         mvy = jnp.sum(jnp.where(fluid, vy, 0.0)) / nf
         speed = _safe_norm(vx - mvx, vy - mvy)
+        if cfg.shift_velocity == "relative_max":
+            speed = jnp.max(jnp.where(fluid, speed, 0.0))
     else:
         speed = _safe_norm(vx, vy)
     coef = prm.shift_a * cfg.h * speed * dt
