@@ -3,6 +3,7 @@
     python benchmarks/closest_pair.py --dx 2.5e-4 --tag base25
     python benchmarks/closest_pair.py --dx 2.5e-4 --set shift_velocity=relative_max --tag rmax25
 
+The recorded (float64, JSON) form of `drop_probe.py`'s closest-pair column.
 Runs the validation case (the drop defaults, float64, saves every 0.05 d₀/V as in
 `drop_convergence.py`, so the same Δt as its ladder) and records, per save interval, the run's
 closest fluid–fluid pair (the solver's monitor, over every step of the interval) and, at every
