@@ -9,8 +9,10 @@ Runs the validation case (the drop defaults, float64, saves every 0.05 d₀/V as
 closest fluid–fluid pair (the solver's monitor, over every step of the interval) and, at every
 save, the closest pair among the saved positions with its location (x, y in units of Δx; x is
 the distance from the symmetry axis, y from the wall's surface), the two particles' free-surface
-flags and the number of ordered pairs closer than 0.6 Δx (a pair and its mirror image count
-twice each). Writes ``benchmarks/results/closest_pair_<tag>.json``.
+flags and `n_below_06`, the number of particles whose nearest neighbour is closer than 0.6 Δx.
+The saved fields hold the whole drop (the simulated half and its mirror images), so one isolated
+pair and its image give 4, and x is signed (the reported particle is the first of the closest
+pair found, at x > 0 when the pair is real–real). Writes ``benchmarks/results/closest_pair_<tag>.json``.
 """
 
 from __future__ import annotations

@@ -257,7 +257,8 @@ def test_asymmetric_gravity_and_whole_wall_are_refused():
 def test_relative_max_shift_uses_one_velocity_scale():
     """`shift_velocity="relative_max"`: every interior particle is shifted by −A h U Δt ∇C with
     one U = max_j |v_j − v̄| over the fluid (δ⁺-SPH's U_max, Sun et al. 2017), computed here from
-    the state; a uniform velocity added to the fluid changes nothing (Galilean invariance)."""
+    the state, for the whole drop and the half drop with its images; a uniform velocity added to
+    the fluid changes nothing (Galilean invariance)."""
     import dataclasses
 
     import jax
@@ -265,32 +266,38 @@ def test_relative_max_shift_uses_one_velocity_scale():
 
     from vesph_jax import integrator as it
 
-    sc, (_, (cfg, st)) = _touching_states(shift_velocity="relative_max")
+    sc, states = _touching_states(shift_velocity="relative_max")
     prm = sc.params(jnp.float64)
     dt = 1e-5
-    nbrs = it.Simulator(cfg, st.n).allocate(st)
-    fl = jnp.arange(st.n) < cfg.n_fluid
-    r = jax.jit(lambda s, idx: it.evaluate(s, idx, prm, cfg, dt))(st, nbrs.idx)
-    shift = jax.jit(lambda s, c: it.shift(s, r, prm, c, dt, fl), static_argnums=1)
-    s1 = shift(st, cfg)
-    nf = cfg.n_fluid
-    vx, vy = np.asarray(st.vx[:nf]), np.asarray(st.vy[:nf])
-    # the half drop's mean v_x is that of the whole drop, 0 (x-odd)
-    u = np.hypot(vx, vy - vy.mean()).max()
-    gx, gy = np.asarray(r.p1.scx[:nf]), np.asarray(r.p1.scy[:nf])
-    dx, dy = np.asarray(s1.x - st.x)[:nf], np.asarray(s1.y - st.y)[:nf]
-    interior = ~np.asarray(r.surface[:nf] | r.p2.band[:nf])
-    coef = float(prm.shift_a) * cfg.h * u * dt
-    uncapped = interior & (coef * np.hypot(gx, gy) < 0.99 * cfg.shift_cap * cfg.dx)
-    assert uncapped.sum() > 50
-    np.testing.assert_allclose(dx[uncapped], -coef * gx[uncapped], rtol=1e-9, atol=1e-16)
-    np.testing.assert_allclose(dy[uncapped], -coef * gy[uncapped], rtol=1e-9, atol=1e-16)
-    # the "relative" law scales each particle by its own |v_i − v̄| ≤ U: never a larger shift
-    s0 = shift(st, dataclasses.replace(cfg, shift_velocity="relative"))
-    d0 = np.hypot(*(np.asarray(a - b)[:nf] for a, b in ((s0.x, st.x), (s0.y, st.y))))
-    assert np.all(d0 <= np.hypot(dx, dy) * (1 + 1e-9) + 1e-16)
-    assert d0[uncapped].max() < 0.99 * np.hypot(dx, dy)[uncapped].max()
-    moved = dataclasses.replace(st, vy=jnp.where(fl, st.vy + 0.7, st.vy))
-    s2 = shift(moved, cfg)
-    np.testing.assert_allclose(np.asarray(s2.x), np.asarray(s1.x), rtol=0, atol=1e-15)
-    np.testing.assert_allclose(np.asarray(s2.y), np.asarray(s1.y), rtol=0, atol=1e-15)
+    for cfg, st in states:
+        nbrs = it.Simulator(cfg, st.n).allocate(st)
+        fl = jnp.arange(st.n) < cfg.n_fluid
+        r = jax.jit(lambda s, idx, c=cfg: it.evaluate(s, idx, prm, c, dt))(st, nbrs.idx)
+        shift = jax.jit(lambda s, c, r=r, fl=fl: it.shift(s, r, prm, c, dt, fl), static_argnums=1)
+        s1 = shift(st, cfg)
+        nf = cfg.n_fluid
+        vx, vy = np.asarray(st.vx[:nf]), np.asarray(st.vy[:nf])
+        # v̄: the half drop's mean v_x is that of the whole drop, 0 (x-odd)
+        mvx = 0.0 if cfg.mirror_x else vx.mean()
+        u = np.hypot(vx - mvx, vy - vy.mean()).max()
+        gx, gy = np.asarray(r.p1.scx[:nf]), np.asarray(r.p1.scy[:nf])
+        dx, dy = np.asarray(s1.x - st.x)[:nf], np.asarray(s1.y - st.y)[:nf]
+        interior = ~np.asarray(r.surface[:nf] | r.p2.band[:nf])
+        coef = float(prm.shift_a) * cfg.h * u * dt
+        uncapped = interior & (coef * np.hypot(gx, gy) < 0.99 * cfg.shift_cap * cfg.dx)
+        assert uncapped.sum() > 50
+        np.testing.assert_allclose(dx[uncapped], -coef * gx[uncapped], rtol=1e-9, atol=1e-16)
+        np.testing.assert_allclose(dy[uncapped], -coef * gy[uncapped], rtol=1e-9, atol=1e-16)
+        # the "relative" law scales each particle by its own |v_i − v̄| ≤ U: never a larger shift
+        s0 = shift(st, dataclasses.replace(cfg, shift_velocity="relative"))
+        d0 = np.hypot(*(np.asarray(a - b)[:nf] for a, b in ((s0.x, st.x), (s0.y, st.y))))
+        assert np.all(d0 <= np.hypot(dx, dy) * (1 + 1e-9) + 1e-16)
+        assert d0[uncapped].max() < 0.99 * np.hypot(dx, dy)[uncapped].max()
+        # a uniform velocity (v_x too for the whole drop; the half drop's v_x stays x-odd)
+        ux = 0.0 if cfg.mirror_x else -0.4
+        moved = dataclasses.replace(
+            st, vx=jnp.where(fl, st.vx + ux, st.vx), vy=jnp.where(fl, st.vy + 0.7, st.vy)
+        )
+        s2 = shift(moved, cfg)
+        np.testing.assert_allclose(np.asarray(s2.x), np.asarray(s1.x), rtol=0, atol=1e-15)
+        np.testing.assert_allclose(np.asarray(s2.y), np.asarray(s1.y), rtol=0, atol=1e-15)

@@ -60,9 +60,11 @@ class SolverConfig:
             (spec §4 "near-surface band" [choice]); uses the previous step's surface flags.
         shift_velocity: "absolute" uses |v_i|, "relative" uses |v_i − v̄| (v̄ the mean fluid
             velocity) in δr = −A h |v| Δt ∇C [choice]; "relative_max" uses one scale for every
-            particle, max_j |v_j − v̄| over the fluid, as δ⁺-SPH does with its U_max (Sun et al.
-            2017, J. Comput. Phys. 326, eq. 28: δr = −CFL·Ma·(2h)² ∇C = −4 h U_max Δt ∇C), so the
-            shift does not vanish where the flow is locally slow (a rigid motion still gives 0).
+            particle, max_j |v_j − v̄| over the fluid, analogous to the U_max of δ⁺-SPH (Sun,
+            Colagrossi, Marrone & Zhang 2017, Comput. Methods Appl. Mech. Engrg. 315, 25–49:
+            δr = −CFL·Ma·(2h)² ∇C ≈ −4 h U_max Δt ∇C with CFL = c Δt/h), so the shift does not
+            vanish where the flow is locally slow; a uniform translation still gives 0, and one
+            fast particle sets the scale for all.
         shift_cap: cap on |δr| per step, in units of Δx [choice: 0.1].
         shift_anticlump: R of the anti-clumping term of Lind et al. (2012, eq. 11): the shift
             uses Σ_j V_j [1 + R (W_ij/W(Δx))ⁿ] ∇_i W_ij (n = `art_n`) instead of ∇C; 0 is the
