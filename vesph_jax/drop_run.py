@@ -192,7 +192,8 @@ class RunOptions:
 #: 1e-4), above the published 1.736–1.833. Released, with v_bound_factor = 4, the validation case
 #: gives d_max / d_min / closest pair 2.254 / 1.747 / 0.519 Δx at Δx = 4e-4 and 2.286 / 1.718 /
 #: 0.504 Δx at 2.5e-4 (over six 2.5e-4 runs d_min 1.686–1.733 and closest pair 0.494–0.516 Δx,
-#: at the acceptance edges; 0.425 Δx at 1.6e-4), and the Re sweep has no bounce at Re = 2 and
+#: at the acceptance edges; 0.425 Δx at 1.6e-4; six perturbed runs at 2.5e-4 and 1.6e-4 give
+#: d_min 1.700, s.d. 0.011, session 14), and the Re sweep has no bounce at Re = 2 and
 #: rising bounces at Re = 1, 0.5, 0.2 ("Session 13"). `--set wall_suction=true --set
 #: wall_adhesion=true --set wall_normal_ghost=mirror` restores the wall as is.
 DROP_SOLVER_DEFAULTS = {
