@@ -123,6 +123,17 @@ def order_estimate(h, f) -> tuple[dict, str]:
     return entry, f"{vals}, observed order {p:.2f}, Richardson {ext:.4f} ± {gci:.4f}"
 
 
+def fresh(out: Path, data: dict) -> dict:
+    """The results file as it is now: another process may have added runs since `data` was read
+    (two ensembles run side by side), and writing `data` back would drop them."""
+    if not out.exists():
+        return data
+    cur = json.loads(out.read_text())
+    cur["case"] = data["case"]
+    cur.setdefault("commands", [cur["command"]] if "command" in cur else [])
+    return cur
+
+
 @contextlib.contextmanager
 def perturbed_lattice(eps: float, seed: int):
     """Patch the drop's initial lattice with N(0, (ε Δx)²) noise on the fluid x, y; ε = 0 leaves
@@ -321,6 +332,7 @@ def main(argv=None):
             if any(math.isclose(r["dx"], dx) for r in data["runs"]):
                 continue
             rec = run(args.case, dx)
+            data = fresh(out, data)
             data["runs"].append(rec)
             if data["commands"][-1:] != [command]:
                 data["commands"].append(command)
@@ -354,6 +366,7 @@ def ensemble_main(args, argv):
                 if done:
                     continue
                 rec = run(args.case, dx, args.eps, seed)
+                data = fresh(out, data)
                 data["runs"].append(rec)
                 if data["commands"][-1:] != [command]:
                     data["commands"].append(command)

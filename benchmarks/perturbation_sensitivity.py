@@ -117,6 +117,8 @@ def main(argv=None):
             rec["command"] = cmd
             rec["commit"] = commit
             print(json.dumps(rec), flush=True)
+            # re-read: a run side by side may have appended since (writing `records` would drop it)
+            records = json.loads(OUT.read_text()) if OUT.exists() else []
             records.append(rec)
             OUT.write_text(json.dumps(records, indent=1))
 
