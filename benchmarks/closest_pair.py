@@ -27,7 +27,9 @@ import numpy as np
 RESULTS = Path(__file__).resolve().parent / "results"
 
 
-def snapshot_pairs(x, y, surface, dx):
+def snapshot_pairs(x, y, surface, dx, near=0.6):
+    """The closest pair of one save (positions [m]) and how many particles have a neighbour
+    closer than `near` Δx; also `drop_probe.py`'s per-save line."""
     from scipy.spatial import cKDTree  # scipy comes with jax
 
     pts = np.stack([x, y], 1)
@@ -42,8 +44,14 @@ def snapshot_pairs(x, y, surface, dx):
         yj=float(y[jj] / dx),
         si=int(surface[i]),
         sj=int(surface[jj]),
-        n_below_06=int((d[:, 1] < 0.6 * dx).sum()),
+        n_near=int((d[:, 1] < near * dx).sum()),
     )
+
+
+def snap(t, c):
+    """One save's record in the JSON (`n_below_06`: `n_near` at the default 0.6 Δx)."""
+    c["n_below_06"] = c.pop("n_near")
+    return {"T": t, **c}
 
 
 def main(argv=None):
@@ -67,7 +75,7 @@ def main(argv=None):
     wall = time.perf_counter() - t0
     f = r.fields
     x, y = np.asarray(f["x"]), np.asarray(f["y"])
-    surface = np.asarray(f.get("surface", np.zeros_like(x)))
+    surface = np.asarray(f["surface"])
     out = {
         "command": "python benchmarks/closest_pair.py " + " ".join(argv or []),
         "dx": args.dx,
@@ -78,7 +86,7 @@ def main(argv=None):
         # entry k: the interval that ends at T[k + 1]
         "min_pair_series": (np.asarray(r.monitor["min_pair"]) / args.dx).tolist(),
         "snap": [
-            dict(T=float(r.T[k]), **snapshot_pairs(x[k], y[k], surface[k], args.dx))
+            snap(float(r.T[k]), snapshot_pairs(x[k], y[k], surface[k], args.dx))
             for k in range(len(r.T))
         ],
     }

@@ -123,15 +123,15 @@ def order_estimate(h, f) -> tuple[dict, str]:
     return entry, f"{vals}, observed order {p:.2f}, Richardson {ext:.4f} ± {gci:.4f}"
 
 
-def fresh(out: Path, data: dict) -> dict:
-    """The results file as it is now: another process may have added runs since `data` was read
-    (two ensembles run side by side), and writing `data` back would drop them."""
-    if not out.exists():
-        return data
-    cur = json.loads(out.read_text())
-    cur["case"] = data["case"]
-    cur.setdefault("commands", [cur["command"]] if "command" in cur else [])
-    return cur
+def load(out: Path, case: str) -> dict:
+    """The results file as it is now, with the case and the list of commands. Read again just
+    before a run is appended: another process may have added runs since (two ensembles side by
+    side), and writing an older copy back would drop them."""
+    data = json.loads(out.read_text()) if out.exists() else {"runs": []}
+    data["case"] = CASES[case]
+    # every invocation that added a run, oldest first (files before the list had one command)
+    data.setdefault("commands", [data["command"]] if "command" in data else [])
+    return data
 
 
 @contextlib.contextmanager
@@ -322,17 +322,14 @@ def main(argv=None):
     if args.eps is not None:
         return ensemble_main(args, argv)
     out = RESULTS / f"drop_convergence_{args.case}.json"
-    data = json.loads(out.read_text()) if out.exists() else {"runs": []}
-    data["case"] = CASES[args.case]
-    # every invocation that added a run, oldest first
-    data["commands"] = data.get("commands", [data["command"]] if "command" in data else [])
+    data = load(out, args.case)
     command = "python benchmarks/drop_convergence.py " + " ".join(argv or [])
     if not args.report:
         for dx in args.dx:
             if any(math.isclose(r["dx"], dx) for r in data["runs"]):
                 continue
             rec = run(args.case, dx)
-            data = fresh(out, data)
+            data = load(out, args.case)
             data["runs"].append(rec)
             if data["commands"][-1:] != [command]:
                 data["commands"].append(command)
@@ -353,8 +350,7 @@ def ensemble_main(args, argv):
     if not (math.isfinite(args.eps) and args.eps >= 0):
         raise SystemExit(f"--eps must be a finite number >= 0, got {args.eps}")
     out = RESULTS / f"drop_convergence_{args.case}_ensemble.json"
-    data = json.loads(out.read_text()) if out.exists() else {"runs": [], "commands": []}
-    data["case"] = CASES[args.case]
+    data = load(out, args.case)
     command = "python benchmarks/drop_convergence.py " + " ".join(argv or [])
     if not args.report:
         for dx in args.dx:
@@ -366,7 +362,7 @@ def ensemble_main(args, argv):
                 if done:
                     continue
                 rec = run(args.case, dx, args.eps, seed)
-                data = fresh(out, data)
+                data = load(out, args.case)
                 data["runs"].append(rec)
                 if data["commands"][-1:] != [command]:
                     data["commands"].append(command)

@@ -16,7 +16,7 @@ import os
 import sys
 
 import numpy as np
-from scipy.spatial import cKDTree
+from closest_pair import snapshot_pairs  # the sibling script (sys.path[0])
 
 from vesph_jax.drop_run import SCENE_CHOICES, RunOptions, run_drop
 
@@ -50,13 +50,10 @@ def main(argv):
     X, Y = r.fields["x"], r.fields["y"]
     dx = r.scene.dx
     for k in range(len(r.T)):
-        pts = np.stack([X[k], Y[k]], 1)
-        d, _ = cKDTree(pts).query(pts, k=2)
-        dd = d[:, 1] / dx
-        i = int(np.argmin(dd))
+        c = snapshot_pairs(X[k], Y[k], r.fields["surface"][k], dx, near=0.5)
         print(
-            f"T={r.T[k]:.2f} d={r.spread[k]:.3f} h={r.height[k]:.4f} minpair={dd[i]:.3g} "
-            f"at x={X[k, i] / r.scene.d0:.3f} y={Y[k, i] / dx:.2f}dx n<0.5dx={(dd < 0.5).sum()} "
+            f"T={r.T[k]:.2f} d={r.spread[k]:.3f} h={r.height[k]:.4f} minpair={c['dmin']:.3g} "
+            f"at x={c['xi'] * dx / r.scene.d0:.3f} y={c['yi']:.2f}dx n<0.5dx={c['n_near']} "
             f"ymin={Y[k].min() / dx:.2f}dx"
         )
     if out:
