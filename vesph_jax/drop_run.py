@@ -330,6 +330,10 @@ def run_drop(
         if "drho" not in arrays and cfg.time_scheme == "end":
             # written before session 9 (no stored dρ/dt): the first-order step never reads it
             arrays["drho"] = jnp.zeros_like(arrays["rho"])
+        for k, like in (("xc", "x"), ("yc", "y"), ("tc", "t")):
+            # written before session 15 (no Kahan compensation terms): zero is a fresh start
+            # of the compensated sums, exact in float64 (where they stay zero)
+            arrays.setdefault(k, jnp.zeros_like(arrays[like]))
         missing = {f.name for f in dataclasses.fields(ParticleState)} - set(arrays)
         if missing:
             raise ValueError(

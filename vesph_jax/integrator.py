@@ -343,10 +343,14 @@ def shift(st: ParticleState, rates: Rates, prm: FluidParams, cfg: SolverConfig, 
     det_new, eig_new = eq.conformation_det(txx, txy, tyy, prm)
     det_old, eig_old = eq.conformation_det(st.txx, st.txy, st.tyy, prm)
     keep = (eig_new > 0.5 * eig_old) | (eig_new > 0.5)
+    x, xc = compensated_add(st.x, st.xc, dxs)
+    y, yc = compensated_add(st.y, st.yc, dys)
     return dataclasses.replace(
         st,
-        x=st.x + dxs,
-        y=st.y + dys,
+        x=x,
+        y=y,
+        xc=xc,
+        yc=yc,
         vx=vx + p1.kxx * dxs + p1.kxy * dys,
         vy=vy + p1.kyx * dxs + p1.kyy * dys,
         rho=st.rho + p2.grho_x * dxs + p2.grho_y * dys,
@@ -354,6 +358,24 @@ def shift(st: ParticleState, rates: Rates, prm: FluidParams, cfg: SolverConfig, 
         txy=jnp.where(keep, txy, st.txy),
         tyy=jnp.where(keep, tyy, st.tyy),
     )
+
+
+def compensated_add(a, c, da):
+    """a + da by Kahan summation (Kahan 1965, Comm. ACM 8(1), 40): returns (sum, c'), where c
+    is minus the rounding error the previous additions left (0 at the start), so that
+    increments below half the spacing of representable values of a still add up.
+
+    Why: in float32 the positions of the drop's rim (|x| ≈ 0.02 m) are spaced 1.9e-9 m apart,
+    while a particle shift in a nearly ordered region is of the same size; plain addition would
+    drop or round such shifts at every step, and t + Δt would drift (by 3e-4 in T at T = 4.2
+    after 7,000 steps of the validation case). In float64 the plain sum is returned and c stays
+    as it is (zero), so float64 runs are unchanged. Differentiable: the tangent of c' is 0.
+    """
+    if jnp.finfo(jnp.result_type(a)).bits >= 64:
+        return a + da, c
+    y = da - c
+    s = a + y
+    return s, (s - a) - y
 
 
 def _wrap(st: ParticleState, cfg: SolverConfig) -> ParticleState:
@@ -383,7 +405,9 @@ def drift(st: ParticleState, cfg: SolverConfig, dt) -> ParticleState:
     hdt = 0.5 * dt
     vxh = jnp.where(fluid, st.vx + hdt * st.ax, 0.0)
     vyh = jnp.where(fluid, st.vy + hdt * st.ay, 0.0)
-    s = dataclasses.replace(st, x=st.x + dt * vxh, y=st.y + dt * vyh, vx=vxh, vy=vyh)
+    x, xc = compensated_add(st.x, st.xc, dt * vxh)
+    y, yc = compensated_add(st.y, st.yc, dt * vyh)
+    s = dataclasses.replace(st, x=x, y=y, xc=xc, yc=yc, vx=vxh, vy=vyh)
     return _wrap(s, cfg)
 
 
@@ -396,6 +420,7 @@ def advance(st: ParticleState, s: ParticleState, idx, prm: FluidParams, cfg: Sol
     rates = evaluate(s, idx, prm, cfg, dt)
     p2 = rates.p2
     txx, txy, tyy = rates.tau
+    t, tc = compensated_add(st.t, st.tc, dt)
     s = dataclasses.replace(
         s,
         rho=rates.rho,
@@ -408,7 +433,8 @@ def advance(st: ParticleState, s: ParticleState, idx, prm: FluidParams, cfg: Sol
         ay=jnp.where(fluid, p2.ay, 0.0),
         drho=jnp.where(fluid, rates.p1.drho, 0.0),
         surface=rates.surface.astype(s.x.dtype),
-        t=st.t + dt,
+        t=t,
+        tc=tc,
         step=st.step + 1,
     )
     if cfg.shifting:

@@ -27,6 +27,10 @@ class ParticleState(eqx.Module):
         surface: free-surface flag of the last evaluation (1.0 surface, 0.0 not) [-].
         t: time [s] (0-d).
         step: number of steps taken (0-d int).
+        xc, yc, tc: compensation terms of x, y and t [m, m, s]: minus the rounding error left
+            by the last update (Kahan summation, `integrator.compensated_add`). Used below
+            float64, where a particle shift is comparable to the spacing of representable
+            positions; zero and never updated in float64.
     """
 
     x: jnp.ndarray
@@ -43,6 +47,9 @@ class ParticleState(eqx.Module):
     surface: jnp.ndarray
     t: jnp.ndarray
     step: jnp.ndarray
+    xc: jnp.ndarray
+    yc: jnp.ndarray
+    tc: jnp.ndarray
 
     @property
     def n(self) -> int:
@@ -68,4 +75,7 @@ def make_state(x, y, vx, vy, rho, *, dtype) -> ParticleState:
         surface=z,
         t=jnp.zeros((), dtype),
         step=jnp.zeros((), jnp.int32),
+        xc=z,
+        yc=z,
+        tc=jnp.zeros((), dtype),
     )
