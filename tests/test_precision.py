@@ -1,5 +1,5 @@
-"""Float32 accumulation: the Kahan-compensated updates of positions and time
-(`integrator.compensated_add`).
+"""Float32 accumulation: the Kahan-compensated updates of the time and (as an option) of the
+positions (`integrator.compensated_add`, `SolverConfig.compensated_positions`).
 
 Reference values are exact sums computed in float64 (an independent computation: n equal
 increments of a float64 start are n·δ to float64 round-off).
@@ -63,9 +63,10 @@ def test_float64_sum_is_plain_and_leaves_c_zero():
 
 
 def test_float32_drift_moves_particles_by_sub_ulp_steps():
-    """The drop's drift in float32 with a velocity whose step is 1e-10 m (below half the
-    spacing of most of its positions) moves the particles as the exact sum does."""
-    cfg, st = DropImpact().build(jnp.float32, mirror_x=True)
+    """With `compensated_positions`, the drop's drift in float32 with a velocity whose step is
+    1e-10 m (below half the spacing of most of its positions) moves the particles as the exact
+    sum does; by default the plain sums leave them where they are."""
+    cfg, st = DropImpact().build(jnp.float32, mirror_x=True, compensated_positions=True)
     fluid = np.arange(st.n) < cfg.n_fluid
     v = jnp.where(jnp.asarray(fluid), 1e-4, 0.0).astype(jnp.float32)
     st = dataclasses.replace(st, vx=v, vy=v)
@@ -86,3 +87,9 @@ def test_float32_drift_moves_particles_by_sub_ulp_steps():
     assert np.asarray(st.y)[fluid].min() > 2.0**-6
     moved_y = np.asarray(out.y, np.float64) - np.asarray(out.yc, np.float64) - np.asarray(st.y)
     np.testing.assert_allclose(moved_y[fluid], expected, rtol=1e-3)
+    plain_cfg = dataclasses.replace(cfg, compensated_positions=False)
+    plain = jax.jit(
+        lambda s: jax.lax.fori_loop(0, n, lambda _, q: integrator.drift(q, plain_cfg, dt), s)
+    )(st)
+    np.testing.assert_array_equal(np.asarray(plain.y), np.asarray(st.y))
+    np.testing.assert_array_equal(np.asarray(plain.yc), 0.0)

@@ -155,6 +155,12 @@ class SolverConfig:
             with the predicted midpoint density, the force with the predicted v^{n+1}, a
             midpoint constitutive step) or "end" (first order: pass 1 at x^{n+1} with ρⁿ, the
             force with v^{n+½}; the scheme of sessions 1–8); see `integrator`.
+        compensated_positions: below float64, add the drift and the shift to the positions
+            by Kahan summation (`integrator.compensated_add`; state fields `xc`, `yc`), so that
+            increments below half the spacing of representable positions (1.9e-9 m at the
+            drop's rim in float32) are not lost. A round-off sensitivity option, not the
+            default: it makes the float32 validation drop differ more from float64, not less
+            (`benchmarks/results/README.md`, session 15). No effect in float64 [choice: False].
         n_wall: number of wall particles (they follow the fluid particles).
         wall_pairs_per_particle: static size of the fluid–wall pair window per wall particle
             (on an undisturbed lattice a top-layer wall particle has 10 fluid neighbours within 2h
@@ -199,6 +205,7 @@ class SolverConfig:
     neighbour_format: str = "dense"
     mirror_x: bool = False
     time_scheme: str = "midpoint"
+    compensated_positions: bool = False
 
     def __post_init__(self):
         for key, allowed in CHOICE_VALUES.items():

@@ -62,6 +62,7 @@ SOLVER_CHOICES = {
     "neighbour_format": str,
     "mirror_x": bool,
     "time_scheme": str,
+    "compensated_positions": bool,
 }
 #: Scene [choice] items settable with `--set KEY=VALUE` (DropImpact fields).
 SCENE_CHOICES = {

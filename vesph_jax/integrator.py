@@ -343,8 +343,7 @@ def shift(st: ParticleState, rates: Rates, prm: FluidParams, cfg: SolverConfig, 
     det_new, eig_new = eq.conformation_det(txx, txy, tyy, prm)
     det_old, eig_old = eq.conformation_det(st.txx, st.txy, st.tyy, prm)
     keep = (eig_new > 0.5 * eig_old) | (eig_new > 0.5)
-    x, xc = compensated_add(st.x, st.xc, dxs)
-    y, yc = compensated_add(st.y, st.yc, dys)
+    x, y, xc, yc = _move(st, dxs, dys, cfg)
     return dataclasses.replace(
         st,
         x=x,
@@ -365,17 +364,26 @@ def compensated_add(a, c, da):
     is minus the rounding error the previous additions left (0 at the start), so that
     increments below half the spacing of representable values of a still add up.
 
-    Why: in float32 the positions of the drop's rim (|x| ≈ 0.02 m) are spaced 1.9e-9 m apart,
-    while a particle shift in a nearly ordered region is of the same size; plain addition would
-    drop or round such shifts at every step, and t + Δt would drift (by 3e-4 in T at T = 4.2
-    after 7,000 steps of the validation case). In float64 the plain sum is returned and c stays
-    as it is (zero), so float64 runs are unchanged. Differentiable: the tangent of c' is 0.
+    Used for the time t below float64 (the plain float32 sum t + Δt drifted by 3e-4 in T at
+    T = 4.2 after 7,000 steps of the validation case, so saves were labelled at the wrong
+    times) and, with `SolverConfig.compensated_positions`, for the positions. In float64 the
+    plain sum is returned and c stays as it is (zero), so float64 runs are unchanged.
+    Differentiable: the tangent of c' is 0.
     """
     if jnp.finfo(jnp.result_type(a)).bits >= 64:
         return a + da, c
     y = da - c
     s = a + y
     return s, (s - a) - y
+
+
+def _move(st: ParticleState, dx, dy, cfg: SolverConfig):
+    """(x + dx, y + dy, xc, yc): plain sums, or Kahan sums with `cfg.compensated_positions`."""
+    if cfg.compensated_positions:
+        x, xc = compensated_add(st.x, st.xc, dx)
+        y, yc = compensated_add(st.y, st.yc, dy)
+        return x, y, xc, yc
+    return st.x + dx, st.y + dy, st.xc, st.yc
 
 
 def _wrap(st: ParticleState, cfg: SolverConfig) -> ParticleState:
@@ -405,8 +413,7 @@ def drift(st: ParticleState, cfg: SolverConfig, dt) -> ParticleState:
     hdt = 0.5 * dt
     vxh = jnp.where(fluid, st.vx + hdt * st.ax, 0.0)
     vyh = jnp.where(fluid, st.vy + hdt * st.ay, 0.0)
-    x, xc = compensated_add(st.x, st.xc, dt * vxh)
-    y, yc = compensated_add(st.y, st.yc, dt * vyh)
+    x, y, xc, yc = _move(st, dt * vxh, dt * vyh, cfg)
     s = dataclasses.replace(st, x=x, y=y, xc=xc, yc=yc, vx=vxh, vy=vyh)
     return _wrap(s, cfg)
 

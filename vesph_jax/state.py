@@ -28,9 +28,9 @@ class ParticleState(eqx.Module):
         t: time [s] (0-d).
         step: number of steps taken (0-d int).
         xc, yc, tc: compensation terms of x, y and t [m, m, s]: minus the rounding error left
-            by the last update (Kahan summation, `integrator.compensated_add`). Used below
-            float64, where a particle shift is comparable to the spacing of representable
-            positions; zero and never updated in float64.
+            by the last update (Kahan summation, `integrator.compensated_add`). tc is used
+            below float64; xc and yc only with `SolverConfig.compensated_positions`; zero and
+            never updated otherwise (and always in float64).
     """
 
     x: jnp.ndarray
