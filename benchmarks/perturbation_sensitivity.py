@@ -5,6 +5,7 @@
     python benchmarks/perturbation_sensitivity.py --eps 1e-6 --seeds 0 1 --dt paper
     python benchmarks/perturbation_sensitivity.py --eps 1e-6 --seeds 0 --dt 5.2083e-6
     python benchmarks/perturbation_sensitivity.py --eps 1e-4 --seeds 0 1 --solver shift_cap=1.0
+    python benchmarks/perturbation_sensitivity.py --report cd728ff 1e95eb4   # ensemble table only
 
 Each run is the validation case (Re = 5, Wi = 1, β = 0.1, Δx = 4e-4 m, T to 6, the drop defaults)
 with Gaussian noise of standard deviation ε Δx added to every fluid particle's initial x and y
@@ -18,6 +19,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
+import statistics
 import subprocess
 import sys
 from pathlib import Path
@@ -66,8 +69,47 @@ def run(
     )
 
 
+def report(records: list, commits: list[str]) -> str:
+    """Ensemble table of the records whose commit starts with one of `commits` (the code
+    versions that share today's defaults): per (precision, Δt policy, solver overrides, Δx, ε),
+    n, mean ± standard error and standard deviation of d_max and d_min, the closest pair's
+    range, and how many runs leave the core issue's bands (d_min < 1.70, pair < 0.5 Δx)."""
+    groups: dict = {}
+    for r in records:
+        if not any(str(r.get("commit", "")).startswith(c) for c in commits):
+            continue
+        key = (r["precision"], r["dt_policy"], json.dumps(r.get("solver") or {}), r["dx"], r["eps"])
+        groups.setdefault(key, []).append(r)
+    lines = [
+        "| precision | Δt | solver | Δx | ε | n | d_max mean ± s.e. (s.d.) "
+        "| d_min mean ± s.e. (s.d.) | closest pair [Δx] | d_min < 1.70 | pair < 0.5 |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for key, rs in sorted(groups.items()):
+        cols = []
+        for q in ("d_max", "d_min"):
+            v = [r[q] for r in rs]
+            m = statistics.fmean(v)
+            sd = statistics.stdev(v) if len(v) > 1 else float("nan")
+            cols.append(f"{m:.4f} ± {sd / math.sqrt(len(v)):.4f} ({sd:.4f})")
+        pairs = [r["min_pair_over_dx"] for r in rs]
+        low = sum(r["d_min"] < 1.70 for r in rs)
+        close = sum(p < 0.5 for p in pairs)
+        lines.append(
+            f"| {key[0]} | {key[1]} | {key[2]} | {key[3]:g} | {key[4]:g} | {len(rs)} | "
+            f"{cols[0]} | {cols[1]} | {min(pairs):.3f}–{max(pairs):.3f} | {low} | {close} |"
+        )
+    return "\n".join(lines)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument(
+        "--report",
+        nargs="+",
+        metavar="COMMIT",
+        help="no runs: the ensemble table of the records of these commits (prefixes)",
+    )
     ap.add_argument("--eps", type=float, nargs="+", default=[1e-6])
     ap.add_argument("--seeds", type=int, nargs="+", default=[0])
     ap.add_argument("--no-mirror", dest="mirror", action="store_false")
@@ -82,6 +124,9 @@ def main(argv=None):
         help="SolverConfig overrides, e.g. shift_cap=1.0 (the solver keys of `vesph run --set`)",
     )
     args = ap.parse_args(argv)
+    if args.report:
+        print(report(json.loads(OUT.read_text()), args.report))
+        return
     from vesph_jax.cli import parse_settings
 
     scene_set, solver, run_set = parse_settings(args.solver)
