@@ -15,7 +15,8 @@ file are kept (the script is restartable per resolution).
 For a quantity f at three resolutions h₁ > h₂ > h₃ (every three of the runs are reported; the
 finest three are the JSON's `estimates`, all of them `estimates_by_triplet`) the observed order p solves
 (f₁ − f₂)/(f₂ − f₃) = (h₁ᵖ − h₂ᵖ)/(h₂ᵖ − h₃ᵖ) (bisection on p ∈ (0, 8]); where the differences
-change sign the convergence is oscillatory and no order is given. The Richardson estimate is
+change sign the convergence is oscillatory and no order is given; where they keep their sign
+but the finer step is too large for any p ∈ (0, 8] the report says "monotone, not converging". The Richardson estimate is
 f₃ + (f₃ − f₂)/((h₂/h₃)ᵖ − 1), and its error bar Roache's grid convergence index
 GCI = 1.25 |f₃ − f₂| / ((h₂/h₃)ᵖ − 1) (Roache, J. Fluids Eng. 116 (1994) 405).
 Writes ``benchmarks/results/drop_convergence_<case>.json`` and ``.png``.
@@ -115,6 +116,9 @@ def order_estimate(h, f) -> tuple[dict, str]:
             note = "the same at every Δx"
         elif f[0] == f[1] or f[1] == f[2]:
             note = "unchanged between two Δx"
+        elif (f[0] - f[1] > 0) == (f[1] - f[2] > 0):
+            # monotone, but the step does not shrink as an order p ∈ (0, 8] needs
+            note = "monotone, not converging (the finer step is not smaller)"
         else:
             note = "not monotone"
         return {"order": None, "note": note, "f": f, "dx": h}, f"{note}: {vals}"
