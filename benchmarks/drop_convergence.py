@@ -16,7 +16,8 @@ For a quantity f at three resolutions h₁ > h₂ > h₃ (every three of the run
 finest three are the JSON's `estimates`, all of them `estimates_by_triplet`) the observed order p solves
 (f₁ − f₂)/(f₂ − f₃) = (h₁ᵖ − h₂ᵖ)/(h₂ᵖ − h₃ᵖ) (bisection on p ∈ (0, 8]); where the differences
 change sign the convergence is oscillatory and no order is given; where they keep their sign
-but the finer step is too large for any p ∈ (0, 8] the report says "monotone, not converging". The Richardson estimate is
+but no p ∈ (0, 8] fits, the report says "monotone, not converging" (the finer step too large)
+or "monotone, observed order above 8". The Richardson estimate is
 f₃ + (f₃ − f₂)/((h₂/h₃)ᵖ − 1), and its error bar Roache's grid convergence index
 GCI = 1.25 |f₃ − f₂| / ((h₂/h₃)ᵖ − 1) (Roache, J. Fluids Eng. 116 (1994) 405).
 Writes ``benchmarks/results/drop_convergence_<case>.json`` and ``.png``.
@@ -117,8 +118,14 @@ def order_estimate(h, f) -> tuple[dict, str]:
         elif f[0] == f[1] or f[1] == f[2]:
             note = "unchanged between two Δx"
         elif (f[0] - f[1] > 0) == (f[1] - f[2] > 0):
-            # monotone, but the step does not shrink as an order p ∈ (0, 8] needs
-            note = "monotone, not converging (the finer step is not smaller)"
+            # monotone, but no p ∈ (0, 8] fits: the ratio of the steps lies beyond the p → 0
+            # limit ln(h₁/h₂)/ln(h₂/h₃) (the finer step too large) or beyond p = 8
+            (h1, h2, h3), target = h, (f[0] - f[1]) / (f[1] - f[2])
+            low = (h1**1e-6 - h2**1e-6) / (h2**1e-6 - h3**1e-6)
+            if target < low:
+                note = "monotone, not converging (the finer step is too large for any order > 0)"
+            else:
+                note = "monotone, observed order above 8"
         else:
             note = "not monotone"
         return {"order": None, "note": note, "f": f, "dx": h}, f"{note}: {vals}"

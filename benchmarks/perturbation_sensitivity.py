@@ -73,7 +73,8 @@ def report(records: list, commits: list[str]) -> str:
     """Ensemble table of the records whose commit starts with one of `commits` (the code
     versions that share today's defaults): per (precision, Δt policy, solver overrides, Δx, ε),
     n, mean ± standard error and standard deviation of d_max and d_min, the closest pair's
-    range, and how many runs leave the core issue's bands (d_min < 1.70, pair < 0.5 Δx)."""
+    range, how many runs leave the core issue's bands (d_min < 1.70, pair < 0.5 Δx), and how
+    many ran from a working tree with uncommitted changes ("dirty")."""
     groups: dict = {}
     for r in records:
         if not any(str(r.get("commit", "")).startswith(c) for c in commits):
@@ -82,8 +83,8 @@ def report(records: list, commits: list[str]) -> str:
         groups.setdefault(key, []).append(r)
     lines = [
         "| precision | Δt | solver | Δx | ε | n | d_max mean ± s.e. (s.d.) "
-        "| d_min mean ± s.e. (s.d.) | closest pair [Δx] | d_min < 1.70 | pair < 0.5 |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| d_min mean ± s.e. (s.d.) | closest pair [Δx] | d_min < 1.70 | pair < 0.5 | dirty |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for key, rs in sorted(groups.items()):
         cols = []
@@ -95,9 +96,13 @@ def report(records: list, commits: list[str]) -> str:
         pairs = [r["min_pair_over_dx"] for r in rs]
         low = sum(r["d_min"] < 1.70 for r in rs)
         close = sum(p < 0.5 for p in pairs)
+        # runs from a working tree with uncommitted changes (`git describe --dirty`): in these
+        # files the change was the results JSON itself, which other runs were appending to
+        dirty = sum(str(r.get("commit", "")).endswith("-dirty") for r in rs)
         lines.append(
             f"| {key[0]} | {key[1]} | {key[2]} | {key[3]:g} | {key[4]:g} | {len(rs)} | "
-            f"{cols[0]} | {cols[1]} | {min(pairs):.3f}–{max(pairs):.3f} | {low} | {close} |"
+            f"{cols[0]} | {cols[1]} | {min(pairs):.3f}–{max(pairs):.3f} | {low} | {close} "
+            f"| {dirty} |"
         )
     return "\n".join(lines)
 

@@ -49,11 +49,14 @@ def _rounding(fields: list[str]):
 
     import jax.numpy as jnp
 
-    from vesph_jax import integrator
+    from vesph_jax import drop_run, integrator
 
     @contextlib.contextmanager
     def ctx():
         orig = integrator.advance
+        # compiled chunks are cached per (config, size): drop them so that the patched step is
+        # traced here, and so that later runs in this process do not reuse the patched one
+        drop_run._SIMULATORS.clear()
 
         def advance(st, s, idx, prm, cfg, dt):
             s2, rates = orig(st, s, idx, prm, cfg, dt)
@@ -67,6 +70,7 @@ def _rounding(fields: list[str]):
             yield
         finally:
             integrator.advance = orig
+            drop_run._SIMULATORS.clear()
 
     return ctx()
 

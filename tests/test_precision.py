@@ -41,15 +41,15 @@ def test_compensated_add_keeps_increments_below_half_an_ulp():
 
 
 def test_compensated_time_stays_within_one_ulp():
-    # the validation case's Δt; 7,000 steps reach T ≈ 4.2, where the plain sum was 3e-4 off in T
+    # the validation case's Δt; 9,830 steps reach T ≈ 4.2, where the plain sum was 3e-4 off in T
     dt = 8.547008547008548e-06
     t, tc = jax.jit(
-        lambda: _repeat_add(jnp.zeros((), jnp.float32), jnp.asarray(dt, jnp.float32), 7000, True)
+        lambda: _repeat_add(jnp.zeros((), jnp.float32), jnp.asarray(dt, jnp.float32), 9830, True)
     )()
     plain, _ = jax.jit(
-        lambda: _repeat_add(jnp.zeros((), jnp.float32), jnp.asarray(dt, jnp.float32), 7000, False)
+        lambda: _repeat_add(jnp.zeros((), jnp.float32), jnp.asarray(dt, jnp.float32), 9830, False)
     )()
-    exact = 7000 * np.float64(np.float32(dt))
+    exact = 9830 * np.float64(np.float32(dt))
     ulp = np.spacing(np.float32(exact))
     assert abs(float(t) - exact) <= ulp
     assert abs(float(plain) - exact) > 10 * ulp
@@ -93,3 +93,25 @@ def test_float32_drift_moves_particles_by_sub_ulp_steps():
     )(st)
     np.testing.assert_array_equal(np.asarray(plain.y), np.asarray(st.y))
     np.testing.assert_array_equal(np.asarray(plain.yc), 0.0)
+
+
+def test_float64_drift_is_bit_identical_with_and_without_compensation():
+    """In float64 `compensated_positions` changes nothing: the same x, y bit for bit, and the
+    compensation terms stay zero (so float64 runs of earlier sessions are reproduced)."""
+    cfg, st = DropImpact().build(jnp.float64, mirror_x=True, compensated_positions=True)
+    fluid = jnp.arange(st.n) < cfg.n_fluid
+    v = jnp.where(fluid, 0.37, 0.0)
+    st = dataclasses.replace(st, vx=v, vy=-v, ax=v, ay=v)
+    dt = jnp.asarray(8.547008547008548e-06, jnp.float64)
+    off = dataclasses.replace(cfg, compensated_positions=False)
+
+    def run(c):
+        return jax.jit(
+            lambda s: jax.lax.fori_loop(0, 50, lambda _, q: integrator.drift(q, c, dt), s)
+        )(st)
+
+    a, b = run(cfg), run(off)
+    for k in ("x", "y", "vx", "vy"):
+        np.testing.assert_array_equal(np.asarray(getattr(a, k)), np.asarray(getattr(b, k)))
+    for k in ("xc", "yc"):
+        np.testing.assert_array_equal(np.asarray(getattr(a, k)), 0.0)

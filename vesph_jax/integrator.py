@@ -365,10 +365,11 @@ def compensated_add(a, c, da):
     increments below half the spacing of representable values of a still add up.
 
     Used for the time t below float64 (the plain float32 sum t + Δt drifted by 3e-4 in T at
-    T = 4.2 after 7,000 steps of the validation case, so saves were labelled at the wrong
+    T = 4.2, after 9,830 steps of the validation case, so saves were labelled at the wrong
     times) and, with `SolverConfig.compensated_positions`, for the positions. In float64 the
     plain sum is returned and c stays as it is (zero), so float64 runs are unchanged.
-    Differentiable: the tangent of c' is 0.
+    Differentiable: jvp and grad go through the same Kahan arithmetic on the tangents (the
+    tangent of c' is the compensation of the tangent sum, not exactly 0).
     """
     if jnp.finfo(jnp.result_type(a)).bits >= 64:
         return a + da, c

@@ -16,7 +16,8 @@ ODD_FIELDS = frozenset({"x", "vx", "ax", "txy"})
 
 
 #: Per-particle fields that `unfold` completes (the saved fields of `integrator.SAVED_FIELDS`
-#: and the state's other per-particle arrays).
+#: and the state's other per-particle arrays, except the Kahan compensation terms `xc`, `yc`,
+#: which are never saved or unfolded).
 PARTICLE_FIELDS = frozenset(
     {"x", "y", "vx", "vy", "rho", "txx", "txy", "tyy", "ax", "ay", "drho", "surface"}
 )
