@@ -158,3 +158,23 @@ def test_resume_of_a_pre_session9_file(tmp_path):
         del f["restart/state/drho"]
     with pytest.raises(ValueError, match=r"lacks \['drho'\]"):
         run_drop(None, resume=str(mid))
+
+
+def test_resume_of_a_pre_session15_file(tmp_path):
+    """A file written before session 15 has no Kahan terms (`xc`, `yc`, `tc`) in its restart
+    state: it resumes with them at zero. The fields equal the uninterrupted run's (the terms
+    enter no rate, and xc, yc are unused by default); the times agree to float32 round-off."""
+    full = run_drop(RunOptions(**OPTS))
+    path = tmp_path / "pre15.h5"
+    _interrupted(path, RunOptions(**OPTS))
+    with h5py.File(path, "r+") as f:
+        assert float(np.abs(f["restart/state/tc"][()])) > 0  # the float32 sum left a remainder
+        for k in ("xc", "yc", "tc"):
+            del f[f"restart/state/{k}"]
+    resumed = run_drop(None, resume=str(path))
+    np.testing.assert_allclose(resumed.T, full.T, rtol=1e-6)
+    for name in ("x", "y", "vx", "vy", "rho", "txx"):
+        a, b = resumed.fields[name], full.fields[name]
+        np.testing.assert_allclose(
+            a, b, rtol=0, atol=1e-12 * (np.abs(b).max() + 1e-30), err_msg=name
+        )
