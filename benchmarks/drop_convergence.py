@@ -80,19 +80,28 @@ CASES = {
 QUANTITIES = ("d_max", "d_min", "h_max")
 
 
+P_RANGE = (1e-6, 8.0)  # the orders p the bisection of `observed_order` searches
+
+
+def _step_ratio(h, p):
+    """(h₁ᵖ − h₂ᵖ)/(h₂ᵖ − h₃ᵖ): the ratio of consecutive steps that an order p predicts."""
+    h1, h2, h3 = h
+    return (h1**p - h2**p) / (h2**p - h3**p)
+
+
 def observed_order(h, f):
     """(p, Richardson estimate, GCI) from three (h, f) pairs, h decreasing; None where the
     convergence is not monotone."""
-    (h1, h2, h3), (f1, f2, f3) = h, f
+    (_, h2, h3), (f1, f2, f3) = h, f
     e21, e32 = f1 - f2, f2 - f3
     if e32 == 0 or e21 == 0 or (e21 > 0) != (e32 > 0):
         return None
     target = e21 / e32
 
     def g(p):
-        return (h1**p - h2**p) / (h2**p - h3**p) - target
+        return _step_ratio(h, p) - target
 
-    lo, hi = 1e-6, 8.0
+    lo, hi = P_RANGE
     if g(lo) * g(hi) > 0:
         return None
     for _ in range(200):
@@ -120,9 +129,7 @@ def order_estimate(h, f) -> tuple[dict, str]:
         elif (f[0] - f[1] > 0) == (f[1] - f[2] > 0):
             # monotone, but no p ∈ (0, 8] fits: the ratio of the steps lies beyond the p → 0
             # limit ln(h₁/h₂)/ln(h₂/h₃) (the finer step too large) or beyond p = 8
-            (h1, h2, h3), target = h, (f[0] - f[1]) / (f[1] - f[2])
-            low = (h1**1e-6 - h2**1e-6) / (h2**1e-6 - h3**1e-6)
-            if target < low:
+            if (f[0] - f[1]) / (f[1] - f[2]) < _step_ratio(h, P_RANGE[0]):
                 note = "monotone, not converging (the finer step is too large for any order > 0)"
             else:
                 note = "monotone, observed order above 8"

@@ -69,6 +69,20 @@ def run(
     )
 
 
+def code_version() -> str:
+    """`git describe --always --dirty` of the checkout ("" without git): the code that ran.
+    Records of different commits differ at round-off, which moves d_min."""
+    try:
+        return subprocess.run(
+            ["git", "describe", "--always", "--dirty"],
+            cwd=OUT.parent,
+            capture_output=True,
+            text=True,
+        ).stdout.strip()
+    except OSError:  # no git on this machine
+        return ""
+
+
 def report(records: list, commits: list[str]) -> str:
     """Ensemble table of the records whose commit starts with one of `commits` (the code
     versions that share today's defaults): per (precision, Δt policy, solver overrides, Δx, ε),
@@ -143,16 +157,7 @@ def main(argv=None):
         jax.config.update("jax_enable_x64", True)
     records = json.loads(OUT.read_text()) if OUT.exists() else []
     cmd = " ".join(["perturbation_sensitivity.py"] + (argv or sys.argv[1:]))
-    # the code that ran: records of different commits differ at round-off, which moves d_min
-    try:
-        commit = subprocess.run(
-            ["git", "describe", "--always", "--dirty"],
-            cwd=OUT.parent,
-            capture_output=True,
-            text=True,
-        ).stdout.strip()
-    except OSError:  # no git on this machine
-        commit = ""
+    commit = code_version()
     for eps in args.eps:
         for seed in args.seeds:
             rec = run(

@@ -22,9 +22,9 @@ session 15). Appends one record per run (series, touchdown, diagnostics, command
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import json
-import subprocess
 import sys
 from pathlib import Path
 
@@ -43,41 +43,32 @@ def touchdown(T, w) -> dict | None:
     return None
 
 
+@contextlib.contextmanager
 def _rounding(fields: list[str]):
     """A context in which `integrator.advance` rounds `fields` to float32 after every step."""
-    import contextlib
-
     import jax.numpy as jnp
 
     from vesph_jax import drop_run, integrator
 
-    @contextlib.contextmanager
-    def ctx():
-        orig = integrator.advance
-        # compiled chunks are cached per (config, size): drop them so that the patched step is
-        # traced here, and so that later runs in this process do not reuse the patched one
+    orig = integrator.advance
+    # compiled chunks are cached per (config, size): drop them so that the patched step is
+    # traced here, and so that later runs in this process do not reuse the patched one
+    drop_run._SIMULATORS.clear()
+
+    def advance(st, s, idx, prm, cfg, dt):
+        s2, rates = orig(st, s, idx, prm, cfg, dt)
+        rnd = {k: getattr(s2, k).astype(jnp.float32).astype(getattr(s2, k).dtype) for k in fields}
+        return dataclasses.replace(s2, **rnd), rates
+
+    integrator.advance = advance  # `integrator.step` looks it up when it is traced
+    try:
+        yield
+    finally:
+        integrator.advance = orig
         drop_run._SIMULATORS.clear()
-
-        def advance(st, s, idx, prm, cfg, dt):
-            s2, rates = orig(st, s, idx, prm, cfg, dt)
-            rnd = {
-                k: getattr(s2, k).astype(jnp.float32).astype(getattr(s2, k).dtype) for k in fields
-            }
-            return dataclasses.replace(s2, **rnd), rates
-
-        integrator.advance = advance  # `integrator.step` looks it up when it is traced
-        try:
-            yield
-        finally:
-            integrator.advance = orig
-            drop_run._SIMULATORS.clear()
-
-    return ctx()
 
 
 def run(seed: int, precision: str, dt: str, round_fields: list[str]) -> dict:
-    import contextlib
-
     from drop_convergence import perturbed_lattice  # the sibling script (sys.path[0])
 
     from vesph_jax.drop_run import RunOptions, run_drop
@@ -146,15 +137,9 @@ def main(argv=None):
     if args.precision == "float64":
         jax.config.update("jax_enable_x64", True)
     cmd = " ".join(["touchdown.py"] + (sys.argv[1:] if argv is None else argv))
-    try:
-        commit = subprocess.run(
-            ["git", "describe", "--always", "--dirty"],
-            cwd=OUT.parent,
-            capture_output=True,
-            text=True,
-        ).stdout.strip()
-    except OSError:  # no git on this machine
-        commit = ""
+    from perturbation_sensitivity import code_version  # the sibling script (sys.path[0])
+
+    commit = code_version()
     for seed in args.seed:
         rec = run(seed, args.precision, args.dt, fields)
         rec["command"] = cmd
