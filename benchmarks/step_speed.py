@@ -260,17 +260,23 @@ def batch_cases(drop_result, sizes, modes, steps, repeats, member_rebuilds=(None
             bs = batch.BatchSimulator(cfg, st.n, b)
             nbs, _ = bs.allocate(sts)
 
-            def run(s, nb, n, prms, mode=mode, rb=rb):
+            def run(s, nb, prms, n, mode=mode, rb=rb):
                 mons = batch.stack([it.initial_monitor(s.x.dtype)] * s.x.shape[0])
                 s, nb, mons, _ = batch.batch_interval(
                     s, nb, mons, prms, cfg, dt, jnp.asarray(10.0, s.x.dtype), n, mode, rb
                 )
-                n_rebuild = jnp.sum(mons.n_rebuild) if mode == "map" else jnp.max(mons.n_rebuild)
-                return s, nb, n_rebuild
+                return s, nb, mons.n_rebuild
 
-            comp, t_compile = _compile(run, sts, nbs, steps, prms)
-            progs.append((mode, rb, b, comp, (sts, nbs, steps, prms), t_compile))
-    fns = [(single_fn, single_args)] + [(c, a) for _, _, _, c, a, _ in progs]
+            comp, t_compile = _compile(run, sts, nbs, prms, steps)
+            progs.append((mode, rb, b, 1, comp, (sts, nbs, prms, steps), t_compile))
+            # the members spread over the host devices (`--cpu-devices`), as `vesph sweep` does
+            mesh = batch.member_mesh(b)
+            if mesh is not None:
+                sharded = batch.on_member_shards(run, mesh, n_batched=3, n_shared=1, n_out=3)
+                args = jax.device_put((sts, nbs, prms), bs.sharding()) + (steps,)
+                comp, t_compile = _compile(sharded, *args)
+                progs.append((mode, rb, b, mesh.size, comp, args, t_compile))
+    fns = [(single_fn, single_args)] + [(c, a) for *_, c, a, _ in progs]
     outs = [jax.block_until_ready(f(*a)) for f, a in fns]  # warm
     times = [[] for _ in fns]
     for _ in range(repeats):
@@ -281,8 +287,11 @@ def batch_cases(drop_result, sizes, modes, steps, repeats, member_rebuilds=(None
     t_single = statistics.median(times[0])
     single_tput = cfg.n_fluid * steps / t_single
     out = []
-    for (mode, rb, b, _, _, t_compile), ts, res in zip(progs, times[1:], outs[1:], strict=True):
+    for (mode, rb, b, ndev, _, _, t_compile), ts, res in zip(
+        progs, times[1:], outs[1:], strict=True
+    ):
         t = statistics.median(ts)
+        n_rebuild = np.asarray(res[2])
         out.append(
             {
                 "case": "batch of members in one program",
@@ -290,12 +299,15 @@ def batch_cases(drop_result, sizes, modes, steps, repeats, member_rebuilds=(None
                 "member_rebuild": rb,
                 "mirror_x": cfg.mirror_x,
                 "batch": b,
+                # the members spread over this many host devices, each a batch of b / devices
+                "devices": ndev,
                 "dtype": jnp.dtype(st.x.dtype).name,
                 "dx": drop_result["dx"],
                 "steps": steps,
                 # vmap: batch steps with a rebuild (each rebuilds only the members that moved
                 # when member_rebuild is "map"); map: member rebuilds
-                "rebuilds": int(res[2]),
+                # (vmap mode, each device deciding for its own members: the largest count)
+                "rebuilds": int(n_rebuild.sum() if mode == "map" else n_rebuild.max()),
                 "overflow": bool(np.any(np.asarray(res[1].did_buffer_overflow))),
                 "compile_s": t_compile,
                 "step_ms": 1e3 * t / steps,
@@ -472,6 +484,15 @@ def main(argv=None):
         help="vmap batches: how the members' lists are rebuilt (default: this backend's, "
         "batch.default_member_rebuild)",
     )
+    ap.add_argument(
+        "--cpu-devices",
+        type=int,
+        default=None,
+        metavar="N",
+        help="ask jax for N host devices (jax_num_cpu_devices): the batches are also timed "
+        "with their members spread over them (batch.member_mesh), as `vesph sweep` does; "
+        "the single runs use one device",
+    )
     ap.add_argument("--no-write", action="store_true")
     ap.add_argument(
         "--no-mirror",
@@ -490,6 +511,8 @@ def main(argv=None):
     args = ap.parse_args(argv)
     if args.quick:
         args.steps, args.warm_steps, args.repeats = 50, 100, 2
+    if args.cpu_devices is not None:  # before jax's first operation
+        jax.config.update("jax_num_cpu_devices", args.cpu_devices)
     if "float64" in args.precision:
         jax.config.update("jax_enable_x64", True)
     results = []
@@ -537,7 +560,7 @@ def main(argv=None):
                 results.append(bres)
                 print(
                     f"    batch {bres['batch']} ({bres['mode']}, member rebuild "
-                    f"{bres['member_rebuild']}, {d['format']}): "
+                    f"{bres['member_rebuild']}, {d['format']}, {bres['devices']} device(s)): "
                     f"{bres['step_ms']:.2f} ms/step, "
                     f"{bres['per_member_fluid_particle_steps_per_s'] / 1e3:.0f} k per member "
                     f"({bres['ratio_to_single']:.2f}x the single run timed in the same rounds, "
@@ -553,6 +576,7 @@ def main(argv=None):
     meta = {
         "command": " ".join([Path(sys.argv[0]).name] + (argv or sys.argv[1:])),
         "device": str(jax.devices()[0]),
+        "devices": [str(d) for d in jax.devices()],
         "platform": platform.platform(),
         "processor": platform.processor(),
         "jax": jax.__version__,

@@ -105,7 +105,7 @@ def test_bad_members_refused(points, needle):
     assert needle in str(e.value)
 
 
-def test_cli_sweep_file_layout(tmp_path, monkeypatch):
+def test_cli_sweep_file_layout(tmp_path, monkeypatch, capsys):
     import h5py
 
     from vesph_jax.cli import main
@@ -116,9 +116,14 @@ def test_cli_sweep_file_layout(tmp_path, monkeypatch):
     args = ["--dx", "1e-3", "--t-end", "0.2", "--set", "save_every=0.1", "--set", "height=0.55"]
     sw = ["sweep", *args, "--wi", "1,0", "--beta", "0.1", "--out", str(out), "--quiet"]
     assert main([*sw, "--max-batch", "0"]) == 2  # usage error, before any run
+    for bad in ("0", "-1", "2.5", "two"):
+        assert main([*sw, "--cpu-devices", bad]) == 2
+        assert "--cpu-devices must be a positive integer or 'auto'" in capsys.readouterr().err
     assert main([*sw, "--max-batch", "1"]) == 0
     assert sizes == [1, 1]  # two sub-batches of one member
     with h5py.File(out) as f:
+        # this process's jax started before the sweep: one CPU device, so unsharded
+        assert f.attrs["sharded_over_devices"] == 1
         n_t = f["series/T"].shape[0]
         assert n_t == 3
         assert f["series/spread"].shape == (2, n_t) and f["series/height"].shape == (2, n_t)
@@ -185,22 +190,27 @@ from vesph_jax.drop_run import RunOptions, run_drop
 from vesph_jax.sweep import run_sweep
 BASE = dict(dx=1e-3, t_end=0.2, save_every=0.1, precision="float64", scene={"height": 0.55, "c": 20.0})
 pts = [(5.0, 1.0, 0.1), (1.0, 2.0, 0.05)]
-res = run_sweep(RunOptions(**BASE), points=pts, mode="vmap")
-err, q90 = 0.0, 0.0
-for k, (re, wi, beta) in enumerate(pts):
-    one = run_drop(RunOptions(**BASE, re=re, wi=wi, beta=beta, dt=res.dt))
-    for name in ("x", "vy", "txx"):
-        b = one.fields[name]
-        e = np.abs(res.fields[name][k] - b) / (np.abs(b).max() + 1e-30)
-        err = max(err, float(e.max()))
-        q90 = max(q90, float(np.quantile(e, 0.9)))
-print(json.dumps({"devices": jax.device_count(), "sharded_over": res.devices, "err": err, "q90": q90}))
+from vesph_jax.batch import member_mesh
+out = {"devices": jax.device_count(), "mesh": [getattr(member_mesh(b), "size", None) for b in (1, 2, 3, 4)]}
+for mode in ("vmap", "map"):
+    res = run_sweep(RunOptions(**BASE), points=pts, mode=mode)
+    err, q90 = 0.0, 0.0
+    for k, (re, wi, beta) in enumerate(pts):
+        one = run_drop(RunOptions(**BASE, re=re, wi=wi, beta=beta, dt=res.dt))
+        for name in ("x", "vy", "txx"):
+            b = one.fields[name]
+            e = np.abs(res.fields[name][k] - b) / (np.abs(b).max() + 1e-30)
+            err = max(err, float(e.max()))
+            q90 = max(q90, float(np.quantile(e, 0.9)))
+    out[mode] = {"sharded_over": res.devices, "err": err, "q90": q90}
+print(json.dumps(out))
 """
 
 
 @pytest.mark.slow
 def test_batch_sharded_over_two_cpu_devices():
-    """The batch axis sharded over 2 (forced host) devices gives the single runs' results."""
+    """The batch axis sharded over 2 (forced host) devices gives the single runs' results, in
+    both batch modes (each device runs its members as a batch of its own)."""
     import json
     import os
     import subprocess
@@ -212,9 +222,13 @@ def test_batch_sharded_over_two_cpu_devices():
     )
     assert p.returncode == 0, p.stderr[-2000:]
     out = json.loads(p.stdout.strip().splitlines()[-1])
-    assert out["devices"] == 2 and out["sharded_over"] == 2
-    # the tolerance of `assert_round_off_equal`
-    assert out["err"] <= 1e-5 and out["q90"] <= 1e-8
+    assert out["devices"] == 2
+    assert out["mesh"] == [None, 2, None, 2]  # batches of 1, 2, 3, 4: spread where 2 divides
+    for mode in ("vmap", "map"):
+        res = out[mode]
+        assert res["sharded_over"] == 2, mode
+        # the tolerance of `assert_round_off_equal`
+        assert res["err"] <= 1e-5 and res["q90"] <= 1e-8, (mode, res)
 
 
 def test_member_rebuild_map_equals_vmap():

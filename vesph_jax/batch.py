@@ -20,6 +20,12 @@ pay for a rebuild (`default_member_rebuild`).
 
 Overflow is checked after each chunk for the whole batch: on overflow the lists are reallocated
 for the worst member (one capacity for all) and the chunk is redone from its start.
+
+With several local devices that divide the batch (or some of them do, `member_mesh`) the members
+are spread over them, in either mode: each device runs the same chunk on its own members
+(`on_member_shards`, a `jax.shard_map`), deciding its own rebuilds, with nothing exchanged. On a
+CPU the devices are host devices, one per core (`jax_num_cpu_devices`, `vesph sweep
+--cpu-devices`): a batch of 8 on this 2-core machine then runs as two batches of 4 side by side.
 """
 
 from __future__ import annotations
@@ -150,6 +156,45 @@ def batch_interval(
     return sts, nbrs, mons, snap
 
 
+def member_mesh(batch: int, devices: Sequence | None = None):
+    """The one-axis mesh ("batch") of the k ≥ 2 first `devices` (default: the local devices of
+    the default backend) over which a batch of `batch` members is spread: the largest k that
+    divides `batch`. None when there is one device or no such k (the batch then runs unsharded).
+
+    On a CPU the devices are the host's (`jax_num_cpu_devices`, set before jax starts, as
+    `vesph sweep --cpu-devices` does): each device runs on its own core, so a batch spread over
+    them runs as that many smaller batches side by side, each with the working set of a few
+    members (benchmarks/results/README.md, "Session 16")."""
+    devices = list(jax.local_devices() if devices is None else devices)
+    k = max((d for d in range(2, len(devices) + 1) if batch % d == 0), default=None)
+    if k is None:
+        return None
+    from jax.sharding import Mesh
+
+    return Mesh(np.asarray(devices[:k]), ("batch",))
+
+
+def on_member_shards(fn, mesh, *, n_batched: int, n_shared: int, n_out: int, n_series: int = 0):
+    """`fn` run on each device of `mesh` for that device's members (`jax.shard_map`).
+
+    `fn` takes `n_batched` pytrees with the batch axis leading (states, lists, monitors,
+    parameters), then `n_shared` arguments every device gets whole (Δt, bounds, step counts),
+    and returns `n_out` batch-leading pytrees followed by `n_series` pytrees with the batch axis
+    second (series stacked over save intervals). Nothing is exchanged between the devices:
+    each one decides its own members' neighbour rebuilds (`batch_step`), so its members see the
+    lists a single run would, and the sharded batch equals the unsharded one."""
+    from jax.sharding import PartitionSpec as P
+
+    b, series, shared = P("batch"), P(None, "batch"), P()
+    return jax.shard_map(
+        fn,
+        mesh=mesh,
+        in_specs=(b,) * n_batched + (shared,) * n_shared,
+        out_specs=(b,) * n_out + (series,) * n_series,
+        check_vma=False,
+    )
+
+
 @dataclasses.dataclass
 class BatchResult:
     t: np.ndarray  # [n_save] save times [s] (common to the members)
@@ -176,19 +221,17 @@ class BatchSimulator:
         self._cache: dict = {}
         self._templates: dict = {}
 
+    def mesh(self):
+        """The one-axis ("batch") mesh the members are spread over, or None (`member_mesh`)."""
+        return member_mesh(self.batch)
+
     def sharding(self):
-        """A `NamedSharding` of the batch axis over the local devices, or None.
-
-        Used in vmap mode when there are several (local) devices and they divide the batch.
-        Several hosts are not supported yet: their inputs would have to be assembled from each
-        host's members (`jax.make_array_from_process_local_data`) instead of `device_put`.
-        """
-        devices = jax.local_devices()
-        if self.mode != "vmap" or len(devices) < 2 or self.batch % len(devices):
+        """A `NamedSharding` of the batch axis over `mesh()`'s devices, or None."""
+        mesh = self.mesh()
+        if mesh is None:
             return None
-        from jax.sharding import Mesh, NamedSharding, PartitionSpec
+        from jax.sharding import NamedSharding, PartitionSpec
 
-        mesh = Mesh(np.asarray(devices), ("batch",))
         return NamedSharding(mesh, PartitionSpec("batch"))
 
     def allocate(self, sts: ParticleState, extra_capacity: int = 0, max_tries: int = 8):
@@ -248,6 +291,9 @@ class BatchSimulator:
                 )
                 return sts, list_arrays(nb), mons, ms, snaps
 
+            mesh = self.mesh()
+            if mesh is not None:  # each device runs its members as a batch of its own
+                run = on_member_shards(run, mesh, n_batched=4, n_shared=3, n_out=3, n_series=2)
             self._cache[key] = jax.jit(run).lower(*args).compile()
             return self._cache[key], time.perf_counter() - t0
         return self._cache[key], 0.0
@@ -286,10 +332,9 @@ class BatchSimulator:
         sts_first = sts  # the saved t0 snapshot: initialised, so it holds the surface flags
         mons = stack([it.initial_monitor(dtype)] * b)
         sharding = self.sharding()
-        rebuild = None  # default_member_rebuild()
-        if sharding is not None:  # members spread over the devices; jit follows the placement
+        rebuild = None  # default_member_rebuild(), on each device for its own members
+        if sharding is not None:  # members spread over the devices (`on_member_shards`)
             sts, nbrs, mons, prms = jax.device_put((sts, nbrs, mons, prms), sharding)
-            rebuild = "vmap"  # each device rebuilds its own members at once
         dt_a = jnp.asarray(dt, dtype)
         vb = jnp.asarray(v_bound, dtype)
         nst = jnp.asarray(steps_per_save, jnp.int32)
@@ -388,4 +433,6 @@ __all__ = [
     "batch_step",
     "batch_interval",
     "BatchSimulator",
+    "member_mesh",
+    "on_member_shards",
 ]

@@ -219,6 +219,16 @@ def build_parser() -> argparse.ArgumentParser:
         "the whole sweep's dt and save grid (for batches too large for the device's memory; "
         "default: one program for all members)",
     )
+    sw.add_argument(
+        "--cpu-devices",
+        default="auto",
+        metavar="N|auto",
+        help="on a CPU, spread the members over N host devices, one per core, each running its "
+        "members as a batch of its own (a batch of 8 on 2 cores: 1.08x the single run's "
+        "throughput per member against 0.81x on one device, benchmarks/results/README.md, "
+        "session 16); auto: the usable cores, unless XLA_FLAGS already sets "
+        "--xla_force_host_platform_device_count (default: auto)",
+    )
     parser.sweep_parser = sw
     ft = subs.add_parser(
         "fit",
@@ -791,12 +801,53 @@ def sweep_from_args(args):
         raise UsageError(str(e)) from None
     if args.max_batch is not None and args.max_batch < 1:
         raise UsageError(f"--max-batch must be >= 1, got {args.max_batch}")
+    cpu_devices(args.cpu_devices)  # checked before any compute
     return opts, points, out, png
+
+
+def cpu_devices(value) -> int | None:
+    """The host device count `--cpu-devices` asks for (None: leave jax's own setting).
+
+    "auto": the cores this process may run on, unless `XLA_FLAGS` sets
+    `--xla_force_host_platform_device_count` (then that flag decides)."""
+    if value == "auto":
+        if "xla_force_host_platform_device_count" in os.environ.get("XLA_FLAGS", ""):
+            return None
+        if hasattr(os, "sched_getaffinity"):
+            return len(os.sched_getaffinity(0))
+        return os.cpu_count() or 1
+    try:
+        n = int(value)
+    except (TypeError, ValueError):
+        n = 0
+    if isinstance(value, bool) or n < 1 or str(n) != str(value).strip():
+        raise UsageError(f"--cpu-devices must be a positive integer or 'auto', got {value!r}")
+    return n
+
+
+def use_cpu_devices(n: int | None, explicit: bool) -> None:
+    """Ask jax for `n` host devices. It takes the setting only before its first operation; in
+    a process where jax has already run (an in-process call of `main`) the devices stay as
+    they are, with a note on stderr when `n` was asked for explicitly."""
+    if n is None:
+        return
+    import jax
+
+    try:
+        jax.config.update("jax_num_cpu_devices", n)
+    except RuntimeError:
+        if explicit and len(jax.devices("cpu")) != n:
+            print(
+                f"vesph: note: --cpu-devices {n} has no effect: jax already started in this "
+                f"process with {len(jax.devices('cpu'))} CPU device(s)",
+                file=sys.stderr,
+            )
 
 
 def cmd_sweep(args, argv: list[str]) -> int:
     """`vesph sweep`: the batch to one HDF5 file and a PNG; returns the exit status."""
     opts, points, out, png = sweep_from_args(args)  # before any jax import
+    use_cpu_devices(cpu_devices(args.cpu_devices), explicit=args.cpu_devices != "auto")
 
     from .integrator import SimulationError
     from .sweep import run_sweep
@@ -826,7 +877,8 @@ def cmd_sweep(args, argv: list[str]) -> int:
     m = res.members
     lines = [
         f"vesph sweep: {len(points)} members, dx = {opts.dx:g} m, T_end = {opts.t_end:g}, "
-        f"{opts.precision}, dt = {res.dt:.4g} s (smallest member's), {res.n_steps} steps",
+        f"{opts.precision}, dt = {res.dt:.4g} s (smallest member's), {res.n_steps} steps"
+        + (f", members spread over {res.devices} devices" if res.devices > 1 else ""),
         f"  {'Re':>8} {'Wi':>8} {'beta':>8} {'d_max':>8} {'d_min':>8} {'h_max':>8} bounce",
     ]
     for k in range(len(points)):

@@ -367,7 +367,8 @@ def write_sweep(path, result, command_line: list[str] | None = None, *, particle
     * ``/monitor/<name>`` [B, n_save − 1];
     * with `particles`: ``/particles/<field>`` [B, n_save, n_fluid];
     * root attributes: ``config_toml`` (the resolved base configuration; the members' re, wi, beta
-      are in /members), dt, n_steps, timing, warnings (per member), versions, command line.
+      are in /members), dt, n_steps, timing, sharded_over_devices (the devices the members
+      were spread over; 1: unsharded), warnings (per member), versions, command line.
     """
     from . import runfile
 
@@ -400,6 +401,7 @@ def write_sweep(path, result, command_line: list[str] | None = None, *, particle
         a["dt"] = float(result.dt)
         a["n_steps"] = int(result.n_steps)
         a["timing"] = dict(result.timing)
+        a["sharded_over_devices"] = int(result.devices)
         a["warnings"] = [list(w) for w in result.warnings]
         a["versions"] = versions()
         a["scene_fields"] = dataclasses.asdict(result.scene)

@@ -47,7 +47,7 @@ class SweepResult:
     timing: dict
     solver_config: object
     scene: object
-    devices: int = 1  # devices the batch was sharded over (vmap mode, several devices)
+    devices: int = 1  # devices the members were spread over (`batch.member_mesh`; 1: unsharded)
 
 
 def product(re: Sequence[float], wi: Sequence[float], beta: Sequence[float]) -> list[tuple]:
