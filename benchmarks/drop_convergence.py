@@ -58,6 +58,14 @@ CASES = {
         "t_end": 6.0,
         "solver": {"shift_velocity": "relative_max"},
     },
+    # session 16: the defaults with the Wendland C2 kernel (no pairing instability)
+    "validation_wendland": {
+        "re": 5.0,
+        "wi": 1.0,
+        "beta": 0.1,
+        "t_end": 6.0,
+        "solver": {"kernel": "wendland_c2"},
+    },
     # sessions 4–12's validation ladder: the Adami wall as is, the bound 1.5 × the impact speed
     "validation_adami": {
         "re": 5.0,

@@ -42,8 +42,10 @@ def surface_flags(cfg, st, prm):
     return np.asarray(rates.surface), rates
 
 
-@pytest.mark.parametrize("ratio", [25, 50, 80])
-def test_lattice_disc(ratio):
+@pytest.mark.parametrize(
+    "ratio, kernel", [(25, "cubic"), (50, "cubic"), (80, "cubic"), (50, "wendland_c2")]
+)
+def test_lattice_disc(ratio, kernel):
     dx = D0 / ratio
     scene = DropImpact(dx=dx, d0=D0)
     (fx, fy), _ = scene.lattice()  # fluid part only: no wall
@@ -58,6 +60,7 @@ def test_lattice_disc(ratio):
         origin=(-half, -half),
         free_surface=True,
         shifting=False,
+        kernel=kernel,
     )
     z = np.zeros(n)
     st = make_state(fx, fy, z, z, np.full(n, 1000.0), dtype=jnp.float64)

@@ -1,4 +1,5 @@
-"""The 2D cubic-spline (M4) kernel of Monaghan & Lattanzio (1985), physics-spec §2.
+"""The 2D cubic-spline (M4) kernel of Monaghan & Lattanzio (1985), physics-spec §2, and the
+Wendland C2 kernel (`SolverConfig.kernel`).
 
 References: Monaghan & Lattanzio, A&A 149 (1985) 135 (the kernel and its 2D normalisation
 σ = 10/(7πh²)); Monaghan, Annu. Rev. Astron. Astrophys. 30 (1992) 543 (∫W = 1, compact support
@@ -15,7 +16,15 @@ import numpy as np
 import pytest
 from scipy import integrate
 
-from vesph_jax.kernels import SUPPORT, cubic_dw, cubic_sigma, cubic_w
+from vesph_jax.kernels import (
+    SUPPORT,
+    cubic_dw,
+    cubic_sigma,
+    cubic_w,
+    wendland_c2_dw,
+    wendland_c2_sigma,
+    wendland_c2_w,
+)
 
 H_VALUES = [1.0, 1.5e-3, 6e-4]
 
@@ -99,3 +108,61 @@ def test_lattice_partition_of_unity(dx):
     assert abs(total - 1.0034) < 1e-3, total
     # ... and not exactly 1: the lattice sum is not the integral
     assert abs(total - 1.0) > 1e-3
+
+
+# ---- the Wendland C2 kernel (`SolverConfig.kernel="wendland_c2"`): Wendland 1995; 2D
+# normalisation σ = 7/(4πh²) for support 2h from Dehnen & Aly 2012 (MNRAS 425, 1068), Table 1
+
+
+@pytest.mark.parametrize("h", H_VALUES)
+def test_wendland_c2_integrates_to_one_and_has_its_derivative(h):
+    val, _ = integrate.quad(
+        lambda r: 2.0 * math.pi * r * float(wendland_c2_w(r, h)),
+        0.0,
+        3.0 * h,
+        points=[2.0 * h],
+        epsabs=1e-14,
+        epsrel=1e-12,
+    )
+    assert abs(val - 1.0) < 1e-10, val
+    assert wendland_c2_sigma(h) == pytest.approx(7.0 / (4.0 * math.pi * h * h), rel=1e-15)
+    r = np.linspace(0.01, 1.99, 67) * h
+    eps = 1e-6 * h
+    fd = (np.asarray(wendland_c2_w(r + eps, h)) - np.asarray(wendland_c2_w(r - eps, h))) / (2 * eps)
+    dw = np.asarray(wendland_c2_dw(r, h))
+    scale = wendland_c2_sigma(h) / h
+    np.testing.assert_allclose(dw, fd, rtol=0, atol=1e-7 * scale)
+    ad = np.asarray(jax.vmap(jax.grad(lambda rr: wendland_c2_w(rr, h)))(jnp.asarray(r)))
+    np.testing.assert_allclose(dw, ad, rtol=1e-12, atol=1e-12 * scale)
+    beyond = jnp.asarray([SUPPORT * h, 2.5 * h, 1e6 * h])
+    assert np.all(np.asarray(wendland_c2_w(beyond, h)) == 0.0)
+    assert np.all(np.asarray(wendland_c2_dw(beyond, h)) == 0.0)
+    assert float(wendland_c2_w(jnp.zeros(()), h)) == pytest.approx(wendland_c2_sigma(h))
+    assert float(wendland_c2_dw(jnp.zeros(()), h)) == 0.0
+    assert np.isfinite(float(jax.grad(lambda rr: wendland_c2_dw(rr, h))(jnp.zeros(()))))
+    w = np.asarray(wendland_c2_w(jnp.linspace(0.0, 2.0 * h, 201)[:-1], h))
+    assert np.all(w > 0) and np.all(np.diff(w) < 0)
+
+
+def test_kernel_choice_reaches_the_pair_geometry():
+    """`SolverConfig.kernel` selects the W and ∇W of every pair; an unknown name is refused."""
+    from vesph_jax.config import SolverConfig
+    from vesph_jax.equations import pair_geometry
+
+    x = jnp.asarray([0.0, 0.7, 1.9])
+    y = jnp.asarray([0.0, 0.4, -0.3])
+    idx = jnp.asarray([[0, 0, 1], [1, 2, 2]])
+    for name, w, dw in (
+        ("cubic", cubic_w, cubic_dw),
+        ("wendland_c2", wendland_c2_w, wendland_c2_dw),
+    ):
+        cfg = SolverConfig(dx=1.0 / 1.5, n_fluid=3, box=(10.0, 10.0), kernel=name)
+        pr = pair_geometry(x, y, idx, cfg)
+        r = np.hypot(
+            np.asarray(x)[idx[0]] - np.asarray(x)[idx[1]],
+            np.asarray(y)[idx[0]] - np.asarray(y)[idx[1]],
+        )
+        np.testing.assert_allclose(pr.w, w(r, cfg.h), rtol=1e-6)
+        np.testing.assert_allclose(pr.dwr, dw(r, cfg.h) * r, rtol=1e-6)
+    with pytest.raises(ValueError, match="kernel must be one of"):
+        SolverConfig(dx=1.0, n_fluid=3, box=(10.0, 10.0), kernel="gaussian")

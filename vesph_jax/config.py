@@ -16,6 +16,7 @@ WALL_NORMAL_GHOST = ("mirror", "free", "unilateral")
 CONSTITUTIVE = ("tau", "log")
 NEIGHBOUR_FORMAT = ("dense", "ordered_sparse")
 TIME_SCHEME = ("midpoint", "end")
+KERNEL = ("cubic", "wendland_c2")
 #: Allowed values of the string-valued choices (checked here and, before any compute, by the CLI).
 CHOICE_VALUES = {
     "shift_velocity": SHIFT_VELOCITY,
@@ -25,6 +26,7 @@ CHOICE_VALUES = {
     "constitutive": CONSTITUTIVE,
     "neighbour_format": NEIGHBOUR_FORMAT,
     "time_scheme": TIME_SCHEME,
+    "kernel": KERNEL,
 }
 
 
@@ -54,6 +56,9 @@ class SolverConfig:
         periodic_x: periodic in x with period Lx (otherwise the box is a bounding box and a
             particle leaving it ends the run).
         h_factor: h = h_factor · Δx (spec §2: 1.5).
+        kernel: "cubic", the M4 spline of spec §2, or "wendland_c2", the Wendland C2 kernel with
+            the same support 2h, which has no pairing instability (Dehnen & Aly 2012)
+            [choice: "cubic"; `kernels.KERNELS`].
         free_surface: run free-surface detection (spec §4).
         shifting: particle shifting with Taylor correction (spec §4).
         shift_band: tangential shifting law also for particles within 2h of a surface particle
@@ -175,6 +180,7 @@ class SolverConfig:
     origin: tuple[float, float] = (0.0, 0.0)
     periodic_x: bool = False
     h_factor: float = 1.5
+    kernel: str = "cubic"
     free_surface: bool = True
     shifting: bool = True
     shift_band: bool = True

@@ -48,6 +48,7 @@ SOLVER_CHOICES = {
     "skin": float,
     "capacity_multiplier": float,
     "h_factor": float,
+    "kernel": str,
     "wall_continuity": str,
     "density_diffusion": float,
     "gradient_correction": bool,

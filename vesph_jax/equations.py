@@ -48,7 +48,7 @@ import jax
 import jax.numpy as jnp
 
 from .config import SolverConfig
-from .kernels import cubic_dw, cubic_w
+from .kernels import kernel_dw, kernel_w
 from .parameters import FluidParams
 
 
@@ -152,8 +152,8 @@ def _geometry(x, y, raw_i, raw_j, cfg: SolverConfig, mirrored: str | None = None
     valid = exists & (r2 < rc * rc) & (r2 > 0)
     r = jnp.sqrt(jnp.where(valid, r2, 1.0))  # double-where: no sqrt(0) in the gradient
     h = cfg.h
-    w = jnp.where(valid, cubic_w(r, h), 0.0)
-    dw = jnp.where(valid, cubic_dw(r, h), 0.0)
+    w = jnp.where(valid, kernel_w(cfg.kernel)(r, h), 0.0)
+    dw = jnp.where(valid, kernel_dw(cfg.kernel)(r, h), 0.0)
     f = dw / r
     return Pairs(
         i=i,
@@ -280,7 +280,7 @@ class WallVelocity(NamedTuple):
 
 def _near(wsum, cfg, dtype, n):
     is_wall = jnp.arange(n) >= cfg.n_fluid
-    w0 = cubic_w(jnp.zeros((), dtype), cfg.h)
+    w0 = kernel_w(cfg.kernel)(jnp.zeros((), dtype), cfg.h)
     return is_wall & (wsum > 1e-6 * w0)
 
 
@@ -483,7 +483,7 @@ def pass_one(
     if anticlump:
         # Lind et al. (2012) eq. (11): the Monaghan (2000) term R (W_ij/W(Δx))ⁿ added to the
         # concentration gradient of the shift pushes close pairs apart (anti-clumping)
-        q = pr.w / cubic_w(jnp.asarray(cfg.dx, pr.w.dtype), cfg.h)
+        q = pr.w / kernel_w(cfg.kernel)(jnp.asarray(cfg.dx, pr.w.dtype), cfg.h)
         fn = q * q * q * q if cfg.art_n == 4.0 else q**cfg.art_n  # pow is exp(log): slow
         fac = cfg.shift_anticlump * fn
         cols_i += [vj * fac * gx, vj * fac * gy]
@@ -492,7 +492,7 @@ def pass_one(
     big = jnp.asarray(jnp.finfo(vx.dtype).max, vx.dtype)
     min_pair = jnp.min(jnp.where(pr.valid & pr.fj, pr.r, big))
     if detection:
-        w0 = cubic_w(jnp.zeros((), vx.dtype), cfg.h)
+        w0 = kernel_w(cfg.kernel)(jnp.zeros((), vx.dtype), cfg.h)
         extra = dict(
             rho_star=s[:, 5] + m * w0,
             conc=s[:, 6] + vol * w0,
@@ -676,7 +676,7 @@ def pass_two(
     ayy = syy[i] + syy[j]
     if cfg.artificial_stress:
         rxx, rxy, ryy = per_particle[3:6]
-        wdx = cubic_w(jnp.asarray(cfg.dx, pr.w.dtype), cfg.h)
+        wdx = kernel_w(cfg.kernel)(jnp.asarray(cfg.dx, pr.w.dtype), cfg.h)
         q = pr.w / wdx
         fn = q * q * q * q if cfg.art_n == 4.0 else q**cfg.art_n
         axx = axx + fn * (rxx[i] + rxx[j])
