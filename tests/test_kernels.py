@@ -29,11 +29,13 @@ from vesph_jax.kernels import (
 H_VALUES = [1.0, 1.5e-3, 6e-4]
 
 
+@pytest.mark.parametrize("kernel", [cubic_w, wendland_c2_w], ids=["cubic", "wendland_c2"])
 @pytest.mark.parametrize("h", H_VALUES)
-def test_kernel_integrates_to_one_radial(h):
-    # ∫_{R²} W dA = 2π ∫_0^{2h} W(r) r dr = 1 (normalisation, Monaghan & Lattanzio 1985)
+def test_kernel_integrates_to_one_radial(h, kernel):
+    # ∫_{R²} W dA = 2π ∫_0^{2h} W(r) r dr = 1 (normalisation, Monaghan & Lattanzio 1985;
+    # Dehnen & Aly 2012 for the Wendland kernel)
     val, err = integrate.quad(
-        lambda r: 2.0 * math.pi * r * float(cubic_w(r, h)),
+        lambda r: 2.0 * math.pi * r * float(kernel(r, h)),
         0.0,
         3.0 * h,
         points=[h, 2.0 * h],
@@ -115,16 +117,7 @@ def test_lattice_partition_of_unity(dx):
 
 
 @pytest.mark.parametrize("h", H_VALUES)
-def test_wendland_c2_integrates_to_one_and_has_its_derivative(h):
-    val, _ = integrate.quad(
-        lambda r: 2.0 * math.pi * r * float(wendland_c2_w(r, h)),
-        0.0,
-        3.0 * h,
-        points=[2.0 * h],
-        epsabs=1e-14,
-        epsrel=1e-12,
-    )
-    assert abs(val - 1.0) < 1e-10, val
+def test_wendland_c2_derivative_support_and_origin(h):
     assert wendland_c2_sigma(h) == pytest.approx(7.0 / (4.0 * math.pi * h * h), rel=1e-15)
     r = np.linspace(0.01, 1.99, 67) * h
     eps = 1e-6 * h
