@@ -87,21 +87,23 @@ def cells(groups):
     return out
 
 
-def concentration_spread(x, y, rho, surface, dx, h, rho0, wx, wy):
+def concentration_spread(x, y, rho, surface, dx, h, rho0, wx, wy, kernel="cubic"):
     """Std of C_i = Σ_j V_j W_ij (self included, V_j = m/ρ_j for fluid, Δx² for the wall
-    particles at (wx, wy), as in the solver's sums) over the fluid particles that are not surface
-    particles and have no surface particle within 2h."""
+    particles at (wx, wy), as in the solver's sums, with the run's `SolverConfig.kernel`) over
+    the fluid particles that are not surface particles and have no surface particle within 2h."""
     from scipy.spatial import cKDTree
 
-    from vesph_jax.kernels import cubic_w
+    from vesph_jax.kernels import kernel_w
+
+    w_of = kernel_w(kernel)
 
     pts = np.stack([x, y], 1)
     tree = cKDTree(pts)
     pairs = tree.query_pairs(2 * h, output_type="ndarray")
     vol = rho0 * dx * dx / rho
     r = np.hypot(*(pts[pairs[:, 0]] - pts[pairs[:, 1]]).T)
-    w = np.asarray(cubic_w(r, h))
-    c = vol * float(cubic_w(0.0, h))
+    w = np.asarray(w_of(r, h))
+    c = vol * float(w_of(0.0, h))
     np.add.at(c, pairs[:, 0], vol[pairs[:, 1]] * w)
     np.add.at(c, pairs[:, 1], vol[pairs[:, 0]] * w)
     surf = surface > 0.5
@@ -110,7 +112,7 @@ def concentration_spread(x, y, rho, surface, dx, h, rho0, wx, wy):
     near[pairs[:, 1]] |= surf[pairs[:, 0]]
     wr, wi = cKDTree(np.stack([wx, wy], 1)).query(pts, k=32, distance_upper_bound=2 * h)
     ok = np.isfinite(wr)
-    c += dx * dx * np.sum(np.where(ok, np.asarray(cubic_w(np.where(ok, wr, 0.0), h)), 0.0), 1)
+    c += dx * dx * np.sum(np.where(ok, np.asarray(w_of(np.where(ok, wr, 0.0), h)), 0.0), 1)
     interior = ~near
     return float(np.std(c[interior])) if interior.sum() > 5 else float("nan")
 
@@ -195,6 +197,7 @@ def run_cell(cell, dx, t_end, precision):
                 scene.rho0,
                 wx,
                 wy,
+                (opts.solver or {}).get("kernel", "cubic"),
             )
         )
     rec["c_spread"] = cs

@@ -119,11 +119,10 @@ def test_cli_sweep_file_layout(tmp_path, monkeypatch, capsys):
     for bad in ("0", "-1", "2.5", "two"):
         assert main([*sw, "--cpu-devices", bad]) == 2
         assert "--cpu-devices must be a positive integer or 'auto'" in capsys.readouterr().err
-    assert main([*sw, "--max-batch", "1"]) == 0
+    assert main([*sw, "--max-batch", "1", "--cpu-devices", "1"]) == 0
     assert sizes == [1, 1]  # two sub-batches of one member
     with h5py.File(out) as f:
-        # this process's jax started before the sweep: one CPU device, so unsharded
-        assert f.attrs["sharded_over_devices"] == 1
+        assert f.attrs["sharded_over_devices"] == 1  # one device (and one member per batch)
         n_t = f["series/T"].shape[0]
         assert n_t == 3
         assert f["series/spread"].shape == (2, n_t) and f["series/height"].shape == (2, n_t)
@@ -186,23 +185,41 @@ import json, os
 import jax
 jax.config.update("jax_enable_x64", True)
 import numpy as np
+from vesph_jax import batch, integrator
 from vesph_jax.drop_run import RunOptions, run_drop
 from vesph_jax.sweep import run_sweep
-BASE = dict(dx=1e-3, t_end=0.2, save_every=0.1, precision="float64", scene={"height": 0.55, "c": 20.0})
-pts = [(5.0, 1.0, 0.1), (1.0, 2.0, 0.05)]
-from vesph_jax.batch import member_mesh
-out = {"devices": jax.device_count(), "mesh": [getattr(member_mesh(b), "size", None) for b in (1, 2, 3, 4)]}
+BASE = dict(dx=1e-3, t_end=0.3, save_every=0.1, precision="float64", scene={"height": 0.55, "c": 20.0})
+pts = [(5.0, 1.0, 0.1), (1.0, 2.0, 0.05), (2.0, 0.5, 0.1), (5.0, 0.0, 1.0)]  # two per device
+out = {"devices": jax.device_count(), "mesh": [getattr(batch.member_mesh(b), "size", None) for b in (1, 2, 3, 4)]}
+# one save interval per chunk, and an overflow reported after the first chunk: the lists are
+# reallocated and the chunk redone, then the next chunks run with the new lists
+chunk = batch.BatchSimulator._chunk
+calls = []
+def faked_overflow(self, nbrs, n_intervals, args, rebuild=None):
+    fn, t = chunk(self, nbrs, n_intervals, args, rebuild)
+    def call(*a):
+        s, arrays, m, ms, snaps = fn(*a)
+        calls.append(1)
+        if len(calls) == 1:
+            m = m._replace(err=m.err | integrator.ERR_OVERFLOW)
+        return s, arrays, m, ms, snaps
+    return call, t
+batch.BatchSimulator._chunk = faked_overflow
+singles = None
 for mode in ("vmap", "map"):
-    res = run_sweep(RunOptions(**BASE), points=pts, mode=mode)
+    calls.clear()
+    res = run_sweep(RunOptions(**BASE, chunk_steps=1), points=pts, mode=mode)
+    if singles is None:
+        singles = [run_drop(RunOptions(**BASE, re=re, wi=wi, beta=beta, dt=res.dt)) for re, wi, beta in pts]
     err, q90 = 0.0, 0.0
-    for k, (re, wi, beta) in enumerate(pts):
-        one = run_drop(RunOptions(**BASE, re=re, wi=wi, beta=beta, dt=res.dt))
+    for k, one in enumerate(singles):
         for name in ("x", "vy", "txx"):
             b = one.fields[name]
             e = np.abs(res.fields[name][k] - b) / (np.abs(b).max() + 1e-30)
             err = max(err, float(e.max()))
             q90 = max(q90, float(np.quantile(e, 0.9)))
-    out[mode] = {"sharded_over": res.devices, "err": err, "q90": q90}
+    out[mode] = {"sharded_over": res.devices, "err": err, "q90": q90, "chunk_calls": len(calls),
+                 "n_saves": len(res.T) - 1}
 print(json.dumps(out))
 """
 
@@ -210,7 +227,8 @@ print(json.dumps(out))
 @pytest.mark.slow
 def test_batch_sharded_over_two_cpu_devices():
     """The batch axis sharded over 2 (forced host) devices gives the single runs' results, in
-    both batch modes (each device runs its members as a batch of its own)."""
+    both batch modes (each device runs its members as a batch of its own, two here), also
+    across chunks after a reallocation for an (injected) neighbour overflow."""
     import json
     import os
     import subprocess
@@ -227,6 +245,8 @@ def test_batch_sharded_over_two_cpu_devices():
     for mode in ("vmap", "map"):
         res = out[mode]
         assert res["sharded_over"] == 2, mode
+        # one chunk per save interval, and the first one run again after the faked overflow
+        assert res["chunk_calls"] == res["n_saves"] + 1 >= 4, (mode, res)
         # the tolerance of `assert_round_off_equal`
         assert res["err"] <= 1e-5 and res["q90"] <= 1e-8, (mode, res)
 
@@ -284,3 +304,33 @@ def test_second_sweep_in_another_precision():
     b = run_sweep(RunOptions(**BASE), points=POINTS[:2])
     assert a.fields["x"].dtype == np.float32 and b.fields["x"].dtype == np.float64
     np.testing.assert_allclose(a.spread, b.spread, rtol=0, atol=1e-3 * np.abs(b.spread).max())
+
+
+def test_cpu_devices_choice(monkeypatch, tmp_path, capsys):
+    """`--cpu-devices`: a positive integer, or auto (the usable cores, capped by a cgroup v2
+    quota; left to XLA_FLAGS when it sets the host device count); asking for another count
+    after jax has started leaves the devices as they are, with a note."""
+    import jax
+
+    from vesph_jax import cli
+
+    monkeypatch.delenv("XLA_FLAGS", raising=False)
+    assert cli.cpu_devices("3") == 3
+    assert cli.cpu_devices("auto") == cli.usable_cores() >= 1
+    monkeypatch.setenv("XLA_FLAGS", "--xla_force_host_platform_device_count=4")
+    assert cli.cpu_devices("auto") is None
+    assert cli.cpu_devices("2") == 2  # an explicit count still decides
+    for bad in ("0", "-2", "1.5", "", "auto2"):
+        with pytest.raises(cli.UsageError, match="--cpu-devices must be a positive integer"):
+            cli.cpu_devices(bad)
+    quota = tmp_path / "cpu.max"
+    quota.write_text("100000 100000\n")  # one core's worth of quota
+    assert cli.usable_cores(str(quota)) == 1
+    quota.write_text("max 100000\n")
+    assert cli.usable_cores(str(quota)) == cli.usable_cores(str(tmp_path / "absent"))
+    n = len(jax.devices("cpu"))  # jax has started in this process
+    cli.use_cpu_devices(n + 1, explicit=True)
+    assert len(jax.devices("cpu")) == n
+    assert "has no effect" in capsys.readouterr().err
+    cli.use_cpu_devices(n + 1, explicit=False)  # auto: quiet
+    assert capsys.readouterr().err == ""

@@ -75,8 +75,8 @@ def default_member_rebuild() -> str:
     its members alone, each deciding for itself, rebuild 238 times (map mode;
     benchmarks/results/README.md, "Session 7"). "vmap" computes every member's
     rebuild at once and keeps the ones that are due (a select): better where the members run in
-    parallel (a GPU, or a batch sharded over devices, where a `lax.map` over the sharded axis
-    would serialise the devices).
+    parallel (a GPU). A batch spread over devices (`on_member_shards`) makes this choice on
+    each device for its own members.
     """
     return "map" if jax.default_backend() == "cpu" else "vmap"
 
@@ -182,7 +182,9 @@ def on_member_shards(fn, mesh, *, n_batched: int, n_shared: int, n_out: int, n_s
     and returns `n_out` batch-leading pytrees followed by `n_series` pytrees with the batch axis
     second (series stacked over save intervals). Nothing is exchanged between the devices:
     each one decides its own members' neighbour rebuilds (`batch_step`), so its members see the
-    lists a single run would, and the sharded batch equals the unsharded one."""
+    lists a single run would, and the sharded batch's states equal the unsharded one's (to
+    round-off). In vmap mode the monitor's `n_rebuild` counts each device's own batch rebuild
+    steps, so it depends on how the members are spread."""
     from jax.sharding import PartitionSpec as P
 
     b, series, shared = P("batch"), P(None, "batch"), P()
@@ -342,6 +344,10 @@ class BatchSimulator:
         done = reallocs = 0
         while done < n_saves:
             n_int = min(chunk_saves, n_saves - done)
+            if sharding is not None:
+                # every call with the members' placement the chunk was compiled for: a list
+                # reallocated after an overflow is built from gathered positions (replicated)
+                sts, nbrs, mons = jax.device_put((sts, nbrs, mons), sharding)
             args = (sts, list_arrays(nbrs), mons, prms, dt_a, vb, nst)
             fn, ctime = self._chunk(nbrs, n_int, args, rebuild)
             timing["compile"] += ctime

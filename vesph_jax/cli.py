@@ -224,9 +224,10 @@ def build_parser() -> argparse.ArgumentParser:
         default="auto",
         metavar="N|auto",
         help="on a CPU, spread the members over N host devices, one per core, each running its "
-        "members as a batch of its own (a batch of 8 on 2 cores: 1.08x the single run's "
-        "throughput per member against 0.81x on one device, benchmarks/results/README.md, "
-        "session 16); auto: the usable cores, unless XLA_FLAGS already sets "
+        "members as a batch of its own (a batch of 8 on this project's 2-core CPU, per member "
+        "against the best single run: map 1.33x on two devices against 0.92x on one, vmap "
+        "1.04x against 0.81x; benchmarks/results/README.md, session 16); auto: the usable "
+        "cores (affinity and cgroup quota), unless XLA_FLAGS already sets "
         "--xla_force_host_platform_device_count (default: auto)",
     )
     parser.sweep_parser = sw
@@ -808,20 +809,33 @@ def sweep_from_args(args):
 def cpu_devices(value) -> int | None:
     """The host device count `--cpu-devices` asks for (None: leave jax's own setting).
 
-    "auto": the cores this process may run on, unless `XLA_FLAGS` sets
-    `--xla_force_host_platform_device_count` (then that flag decides)."""
+    "auto": the cores this process may run on (its CPU affinity, capped by a cgroup v2 CPU
+    quota), unless `XLA_FLAGS` sets `--xla_force_host_platform_device_count` (then that flag
+    decides)."""
     if value == "auto":
         if "xla_force_host_platform_device_count" in os.environ.get("XLA_FLAGS", ""):
             return None
-        if hasattr(os, "sched_getaffinity"):
-            return len(os.sched_getaffinity(0))
-        return os.cpu_count() or 1
+        return usable_cores()
     try:
         n = int(value)
     except (TypeError, ValueError):
         n = 0
     if isinstance(value, bool) or n < 1 or str(n) != str(value).strip():
         raise UsageError(f"--cpu-devices must be a positive integer or 'auto', got {value!r}")
+    return n
+
+
+def usable_cores(cpu_max: str = "/sys/fs/cgroup/cpu.max") -> int:
+    """The cores this process may use: its CPU affinity, capped by the cgroup v2 quota in
+    `cpu_max` ("QUOTA PERIOD", or "max PERIOD" for none), rounded up."""
+    n = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    try:
+        with open(cpu_max) as f:
+            quota, period = f.read().split()[:2]
+        if quota != "max":
+            n = min(n, max(1, math.ceil(int(quota) / int(period))))
+    except (OSError, ValueError):
+        pass
     return n
 
 

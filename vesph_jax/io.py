@@ -367,8 +367,8 @@ def write_sweep(path, result, command_line: list[str] | None = None, *, particle
     * ``/monitor/<name>`` [B, n_save − 1];
     * with `particles`: ``/particles/<field>`` [B, n_save, n_fluid];
     * root attributes: ``config_toml`` (the resolved base configuration; the members' re, wi, beta
-      are in /members), dt, n_steps, timing, sharded_over_devices (the devices the members
-      were spread over; 1: unsharded), warnings (per member), versions, command line.
+      are in /members), dt, n_steps, timing, sharded_over_devices (the most devices a
+      (sub-)batch's members were spread over; 1: none was spread), warnings (per member), versions, command line.
     """
     from . import runfile
 

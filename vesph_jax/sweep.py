@@ -47,7 +47,7 @@ class SweepResult:
     timing: dict
     solver_config: object
     scene: object
-    devices: int = 1  # devices the members were spread over (`batch.member_mesh`; 1: unsharded)
+    devices: int = 1  # the most devices a (sub-)batch was spread over (`batch.member_mesh`)
 
 
 def product(re: Sequence[float], wi: Sequence[float], beta: Sequence[float]) -> list[tuple]:
@@ -227,7 +227,7 @@ def _concatenate(parts):
         timing=timing,
         capacity=max(p.capacity for p in parts),
         reallocations=sum(p.reallocations for p in parts),
-        devices=min(p.devices for p in parts),  # a remainder not divisible: unsharded
+        devices=max(p.devices for p in parts),  # the most any sub-batch was spread over
     )
 
 
