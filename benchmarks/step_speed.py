@@ -270,7 +270,7 @@ def batch_cases(drop_result, sizes, modes, steps, repeats, member_rebuilds=(None
             comp, t_compile = _compile(run, sts, nbs, prms, steps)
             progs.append((mode, rb, b, 1, comp, (sts, nbs, prms, steps), t_compile))
             # the members spread over the host devices (`--cpu-devices`), as `vesph sweep` does
-            mesh = batch.member_mesh(b)
+            mesh = bs.mesh()
             if mesh is not None:
                 sharded = batch.on_member_shards(run, mesh, n_batched=3, n_shared=1, n_out=3)
                 args = jax.device_put((sts, nbs, prms), bs.sharding()) + (steps,)

@@ -195,8 +195,8 @@ out = {"devices": jax.device_count(), "mesh": [getattr(batch.member_mesh(b), "si
 # reallocated and the chunk redone, then the next chunks run with the new lists
 chunk = batch.BatchSimulator._chunk
 calls = []
-def faked_overflow(self, nbrs, n_intervals, args, rebuild=None):
-    fn, t = chunk(self, nbrs, n_intervals, args, rebuild)
+def faked_overflow(self, nbrs, n_intervals, args):
+    fn, t = chunk(self, nbrs, n_intervals, args)
     def call(*a):
         s, arrays, m, ms, snaps = fn(*a)
         calls.append(1)

@@ -263,14 +263,14 @@ class BatchSimulator:
         key, template = list_template(nbrs)
         return key, self._templates.setdefault(key, template)
 
-    def _chunk(self, nbrs, n_intervals: int, args, rebuild: str | None = None):
+    def _chunk(self, nbrs, n_intervals: int, args):
         """The AOT-compiled chunk for this list capacity (and the compile time, 0 if cached).
-        `args` = (states, the list's arrays (`_arrays`), monitors, params, dt, v_bound, steps)."""
+        `args` = (states, the list's arrays (`_arrays`), monitors, params, dt, v_bound, steps).
+        The members' rebuilds are `default_member_rebuild()`'s, on each device for its own."""
         template_key, template = self._template(nbrs)
         key = (
             template_key,
             n_intervals,
-            rebuild,
             jax.tree_util.tree_structure(args),
             tuple((a.shape, a.dtype) for a in jax.tree_util.tree_leaves(args)),
         )
@@ -284,7 +284,7 @@ class BatchSimulator:
                 def interval(carry, _):
                     s, b, m = carry
                     s, b, m, snap = batch_interval(
-                        s, b, m, prms, cfg, dt, v_bound, n_steps, self.mode, rebuild
+                        s, b, m, prms, cfg, dt, v_bound, n_steps, self.mode
                     )
                     return (s, b, m), (m, snap)
 
@@ -333,10 +333,9 @@ class BatchSimulator:
         timing["compile"] += time.perf_counter() - t0
         sts_first = sts  # the saved t0 snapshot: initialised, so it holds the surface flags
         mons = stack([it.initial_monitor(dtype)] * b)
-        sharding = self.sharding()
-        rebuild = None  # default_member_rebuild(), on each device for its own members
-        if sharding is not None:  # members spread over the devices (`on_member_shards`)
-            sts, nbrs, mons, prms = jax.device_put((sts, nbrs, mons, prms), sharding)
+        sharding = self.sharding()  # members spread over the devices (`on_member_shards`)
+        if sharding is not None:
+            prms = jax.device_put(prms, sharding)
         dt_a = jnp.asarray(dt, dtype)
         vb = jnp.asarray(v_bound, dtype)
         nst = jnp.asarray(steps_per_save, jnp.int32)
@@ -345,11 +344,11 @@ class BatchSimulator:
         while done < n_saves:
             n_int = min(chunk_saves, n_saves - done)
             if sharding is not None:
-                # every call with the members' placement the chunk was compiled for: a list
-                # reallocated after an overflow is built from gathered positions (replicated)
+                # every call with the members' placement the chunk was compiled for (a list
+                # reallocated after an overflow is built from gathered positions: replicated)
                 sts, nbrs, mons = jax.device_put((sts, nbrs, mons), sharding)
             args = (sts, list_arrays(nbrs), mons, prms, dt_a, vb, nst)
-            fn, ctime = self._chunk(nbrs, n_int, args, rebuild)
+            fn, ctime = self._chunk(nbrs, n_int, args)
             timing["compile"] += ctime
             t0 = time.perf_counter()
             new_sts, new_arrays, new_mons, ms, snaps = jax.block_until_ready(fn(*args))

@@ -368,7 +368,8 @@ def write_sweep(path, result, command_line: list[str] | None = None, *, particle
     * with `particles`: ``/particles/<field>`` [B, n_save, n_fluid];
     * root attributes: ``config_toml`` (the resolved base configuration; the members' re, wi, beta
       are in /members), dt, n_steps, timing, sharded_over_devices (the most devices a
-      (sub-)batch's members were spread over; 1: none was spread), warnings (per member), versions, command line.
+      (sub-)batch's members were spread over; 1: none was spread), warnings (per member),
+      versions, command line.
     """
     from . import runfile
 
