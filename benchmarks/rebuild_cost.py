@@ -1,19 +1,23 @@
 """Cost of one neighbour-list rebuild of the half drop, for the list variants that decide it.
 
-    python benchmarks/rebuild_cost.py [--dx 4e-4] [--repeats 30]
+    python benchmarks/rebuild_cost.py [--dx 4e-4] [--repeats 30] [--tag TAG]
 
 On the spreading state of `step_speed.py` (the half drop with mirror images, Δx = 4e-4 m, float64,
-the drop defaults), a jax-md `Dense` list (without the solver's wall–wall mask, the same for
-every variant) is rebuilt in its own buffers (`force_rebuild`'s trick) for:
+the drop defaults), each list is rebuilt in its own buffers (`force_rebuild`'s trick) for:
 
-* the points the solver lists: the N real particles and all N mirror images (2N points), with
-  jax-md's periodic metric (the solver until session 7) and with the free-space metric (the
-  solver since: the drop's box is not periodic, so the two give the same pairs);
-* only the images within r_cut + skin of the mirror plane (N + band points; not implemented in
-  the solver: it would need the band's particle indices carried with the list).
+* jax-md's own `Dense` list over the 2N points (the N real particles and all N mirror images,
+  so 2N rows), with jax-md's periodic metric (the solver until session 7) and with the
+  free-space metric (the solver in sessions 7–16: the drop's box is not periodic, so the two
+  give the same pairs);
+* the solver's list since session 17 (`neighbours.neighbour_fns`, `_real_rows_fns`): the same
+  2N points and cell list, only the N rows of the real particles (with the wall–wall mask,
+  which the jax-md variants here do not apply);
+* jax-md's list over only the images within r_cut + skin of the mirror plane (N + band
+  points; not implemented in the solver: it would need the band's particle indices carried
+  with the list).
 
 Rebuilds are timed in interleaved rounds (one of each per round), medians. Writes
-``benchmarks/results/rebuild_cost.json``.
+``benchmarks/results/rebuild_cost[_TAG].json``.
 """
 
 from __future__ import annotations
@@ -35,6 +39,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dx", type=float, default=4e-4)
     ap.add_argument("--repeats", type=int, default=30)
+    ap.add_argument("--tag", default="")
     args = ap.parse_args(argv)
     jax.config.update("jax_enable_x64", True)
     from jax_md import partition, space
@@ -42,7 +47,7 @@ def main(argv=None):
     sys.path.insert(0, str(Path(__file__).parent))
     from step_speed import drop_case
 
-    from vesph_jax.neighbours import list_positions
+    from vesph_jax.neighbours import force_rebuild, list_positions, neighbour_fns
 
     r = drop_case(args.dx, jnp.float64, 20, 600, 1, parts=False, solver={"mirror_x": True})
     st, _, cfg, _, _ = r["_state"]
@@ -54,11 +59,15 @@ def main(argv=None):
     metrics = {"periodic": space.periodic(box)[0], "free": space.free()[0]}
     variants = {
         "2N points, periodic metric": (pos_all, "periodic"),
-        "2N points, free metric (the solver)": (pos_all, "free"),
+        "2N points, free metric (the solver, sessions 7-16)": (pos_all, "free"),
         "N + band points, periodic metric": (pos_band, "periodic"),
         "N + band points, free metric": (pos_band, "free"),
     }
     progs = {}
+    solver_list = neighbour_fns(cfg, n).allocate(pos_all)
+    f = jax.jit(lambda nb, p: force_rebuild(nb, p, cfg).idx)
+    jax.block_until_ready(f(solver_list, pos_all))
+    progs["N real rows over 2N points (the solver since session 17)"] = (f, solver_list, pos_all)
     for name, (pos, metric) in variants.items():
         fns = partition.neighbor_list(
             metrics[metric],
@@ -90,10 +99,12 @@ def main(argv=None):
         "n_band_images": int(band.sum()),
         "rebuild_ms": {k: 1e3 * statistics.median(v) for k, v in times.items()},
         "capacity": {k: int(p[1].idx.shape[1]) for k, p in progs.items()},
+        "rows": {k: int(p[1].idx.shape[0]) for k, p in progs.items()},
     }
     for k, v in out["rebuild_ms"].items():
-        print(f"{k:40s} {v:7.2f} ms (K = {out['capacity'][k]})", flush=True)
-    path = Path(__file__).parent / "results" / "rebuild_cost.json"
+        print(f"{k:58s} {v:7.2f} ms (K = {out['capacity'][k]})", flush=True)
+    name = f"rebuild_cost_{args.tag}.json" if args.tag else "rebuild_cost.json"
+    path = Path(__file__).parent / "results" / name
     path.write_text(json.dumps(out, indent=1))
 
 

@@ -280,3 +280,64 @@ def test_dense_wall_rows_too_few_slots_detected():
     )
     _, ok = eq.dense_wall_pairs(jnp.asarray(x), jnp.asarray(y), nbrs.idx, small)
     assert not bool(ok)
+
+
+def _jax_md_mirrored_list(cfg, n):
+    """jax-md's own `Dense` list over the 2N points of a mirrored scene (all 2N rows), with the
+    wall–wall mask: the list the solver used before `neighbours._real_rows_fns`."""
+    from jax_md import partition, space
+
+    def mask(idx):
+        row = jnp.arange(2 * n)[:, None]
+        wall = (row % n >= cfg.n_fluid) & (idx % n >= cfg.n_fluid) & (idx < 2 * n)
+        return jnp.where(wall, 2 * n, idx).astype(jnp.int32)
+
+    return partition.neighbor_list(
+        space.free()[0],
+        jnp.asarray(cfg.box, jnp.float32),
+        r_cutoff=cfg.r_cut,
+        dr_threshold=cfg.skin * cfg.dx,
+        capacity_multiplier=cfg.capacity_multiplier,
+        custom_mask_function=mask,
+        format=partition.Dense,
+    )
+
+
+@pytest.mark.parametrize("cell_list", [True, False], ids=["cell_list", "no_cell_list"])
+def test_real_rows_equal_jax_md_rows(cell_list):
+    """The mirrored scene's list holds jax-md's rows of the N real particles, entry for entry
+    (same pairs, same order), at allocation and after a rebuild, skips the rebuild for moves
+    under skin/2 and reports overflow; with and without a cell list (a box under 3 cutoffs)."""
+    from vesph_jax.scenes.drop import DropImpact
+
+    # a box under 3 cutoffs wide (a wall of 2 Δx): jax-md lists it without a cell list, every
+    # point a candidate (the drop sticks out of this box, which only the solver would refuse)
+    whw = 1.2 if cell_list else 0.06
+    sc = DropImpact(dx=1e-3, wall_half_width=whw, height=0.5 + 1.2e-3 / 0.02, top=2.0)
+    cfg, st = sc.build(jnp.float64, mirror_x=True)
+    n = st.n
+    rng = np.random.default_rng(4)
+    jitter = rng.uniform(-0.3, 0.3, (2, n)) * cfg.dx * (np.arange(n) < cfg.n_fluid)
+    x, y = np.asarray(st.x) + jitter[0], np.asarray(st.y) + jitter[1]
+    pos = list_positions(jnp.asarray(x), jnp.asarray(y), cfg)
+    ours = neighbour_fns(cfg, n).allocate(pos)
+    ref = _jax_md_mirrored_list(cfg, n).allocate(pos)
+    assert (ours.cell_list_capacity is None) == (not cell_list)
+    assert ours.idx.shape == (n, ref.idx.shape[1])
+    np.testing.assert_array_equal(np.asarray(ours.idx), np.asarray(ref.idx[:n]))
+    assert not bool(did_overflow(ours))
+    # move the fluid by up to 0.4 Δx (> skin/2): both rebuild, with their allocated capacity
+    step = rng.uniform(-0.4, 0.4, (2, n)) * cfg.dx * (np.arange(n) < cfg.n_fluid)
+    pos2 = list_positions(jnp.asarray(x + step[0]), jnp.asarray(y + step[1]), cfg)
+    upd = jax.jit(lambda nb, p: nb.update(p))
+    ours2, ref2 = upd(ours, pos2), upd(ref, pos2)
+    np.testing.assert_array_equal(np.asarray(ours2.idx), np.asarray(ref2.idx[:n]))
+    np.testing.assert_array_equal(np.asarray(ours2.reference_position), np.asarray(pos2))
+    assert bool(did_overflow(ours2)) == bool(did_overflow(ref2))
+    # a move under skin/2 keeps the list (and its reference positions) as they were
+    small = pos2.at[0, 0].add(0.2 * cfg.skin * cfg.dx)
+    np.testing.assert_array_equal(np.asarray(upd(ours2, small).reference_position), pos2)
+    # squash the fluid towards the wall: more neighbours than the capacity, reported
+    yq = np.where(np.arange(n) < cfg.n_fluid, 0.5 * (y - y.min()) + y.min(), y)
+    squashed = upd(ours2, list_positions(jnp.asarray(x), jnp.asarray(yq), cfg))
+    assert bool(did_overflow(squashed))

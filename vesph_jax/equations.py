@@ -107,7 +107,8 @@ def dense_wall_pairs(x, y, idx, cfg: SolverConfig):
     nf, n = cfg.n_fluid, x.shape[0]
     kw = min(idx.shape[1], cfg.wall_row_slots)
     rows = jnp.arange(nf, n, dtype=idx.dtype)[:, None]
-    # with mirror images the list has 2N rows; the wall rows of the real particles are nf … N−1
+    # with mirror images the list holds the N rows of the real particles over 2N points
+    # (`neighbours._real_rows_fns`); the wall rows are nf … N−1 either way
     ok = ~jnp.any(idx[nf:n, kw:] < list_size(n, cfg))
     return _geometry(x, y, idx[nf:n, :kw], rows, cfg, mirrored="i"), ok
 

@@ -5,7 +5,10 @@ Lists are jax-md `Dense` ((N, K): each particle's neighbours, so each pair twice
 inside the jitted step only when a particle has moved skin/2 since the last build (jax-md's
 `update`). Wall–wall pairs are masked out: they carry no physics, and with fluid particles first
 in the sparse format this makes i the fluid particle of every pair, and in the dense one the
-wall rows hold only fluid neighbours (see `equations`). Overflow is never silent: the list's
+wall rows hold only fluid neighbours (see `equations`). With mirror images (`mirror_x`) the
+`Dense` list is built over the 2N points (particles, then images) but holds only the N rows of
+the real particles, the rows the pair passes read (`_real_rows_fns`: jax-md's cell list and
+`NeighborList`, jax-md's rows entry for entry). Overflow is never silent: the list's
 error flag is carried out of every chunk and the driver reallocates and redoes the chunk
 (`integrator.simulate`), or raises inside traced rollouts.
 
@@ -33,6 +36,8 @@ def neighbour_fns(cfg: SolverConfig, n: int):
     # drop at Δx = 4e-4 m: 11.2 → 5.9 ms, benchmarks/results/README.md "Session 7")
     displacement, _ = space.periodic(box) if cfg.periodic_x else space.free()
     nf = cfg.n_fluid
+    if cfg.mirror_x:
+        return _real_rows_fns(cfg, n)
 
     def is_wall(k):  # point k ≥ N (mirror images) is the image of particle k − N
         return (k % n if cfg.mirror_x else k) >= nf
@@ -53,6 +58,102 @@ def neighbour_fns(cfg: SolverConfig, n: int):
         capacity_multiplier=cfg.capacity_multiplier,
         custom_mask_function=mask_wall_pairs,
         format=partition.Dense if cfg.neighbour_format == "dense" else partition.OrderedSparse,
+    )
+
+
+def _real_rows_fns(cfg: SolverConfig, n: int):
+    """`NeighborListFns` of a `Dense` list over the 2N points of a mirrored scene (the N
+    particles, then their mirror images) that holds only the N rows of the real particles.
+
+    The pair passes read only those rows (`equations.dense_pairs`, `dense_wall_pairs`); jax-md's
+    own list would also build the N rows of the images, which is half its rebuild. The rows are
+    those of jax-md's list, in its order (its cell list, the same 3 × 3 candidate cells in the
+    same order, the same cutoff r_cut + skin, the same compaction), so the pairs and their
+    summation order are unchanged (`tests/test_neighbours.py::test_real_rows_equal_jax_md_rows`).
+    The list is jax-md's `NeighborList`: overflow flags (neighbour and cell buffers), skin check,
+    `update` and capacity behave as jax-md's. A rebuild of the half drop at Δx = 4e-4 m on its
+    spreading state: 6.1 → 3.3 ms (`benchmarks/rebuild_cost.py`).
+    """
+    import jax
+    from jax_md import partition
+
+    m, nf = 2 * n, cfg.n_fluid
+    box = jnp.asarray(cfg.box, dtype=jnp.float32)
+    cutoff = cfg.r_cut + cfg.skin * cfg.dx
+    threshold = 0.5 * cfg.skin * cfg.dx
+    mult = cfg.capacity_multiplier
+    # jax-md builds a cell list only when a cell of side r_cut + skin is under a third of the box
+    cells = partition.cell_list(box, cutoff, mult) if all(cutoff < b / 3 for b in cfg.box) else None
+    # jax-md's 3 × 3 neighbouring cells, x offset slowest (`partition._neighboring_cells_arr`)
+    shifts = jnp.stack(jnp.meshgrid(jnp.arange(3) - 1, jnp.arange(3) - 1, indexing="ij"), -1)
+    shifts = shifts.reshape(-1, 2).astype(jnp.int32)
+
+    def candidates(pos, cl):
+        """(ids, mask, count): candidate ids of the N rows (N, C), those within the cutoff
+        that are not the particle itself nor a wall–wall pair, and their running count."""
+        if cl is None:
+            ids = jnp.broadcast_to(jnp.arange(m, dtype=jnp.int32)[None, :], (n, m))
+        else:
+            cap = cl.cell_capacity
+            gy, gx = cl.id_buffer.shape[:2]
+            cell = jnp.mod(cl.particle_cell_id[:n, None, :] + shifts[None], jnp.array([gx, gy]))
+            flat = (cell[..., 0] + gx * cell[..., 1]).reshape(-1)
+            ids = cl.id_buffer.reshape(-1, cap)[flat].reshape(n, 9 * cap).astype(jnp.int32)
+        d = pos[:n, None, :] - jnp.take(pos, ids, axis=0, mode="clip")
+        row = jnp.arange(n, dtype=jnp.int32)[:, None]
+        wall = (row >= nf) & (ids % n >= nf)
+        ok = (jnp.sum(d * d, axis=-1) < cutoff**2) & (ids < m) & (ids != row) & ~wall
+        return ids, ok, jnp.cumsum(ok, axis=1, dtype=jnp.int32)
+
+    def compact(ids, ok, count, k):
+        """The first k candidates of each row that pass, padded with m (jax-md's layout)."""
+        row = jnp.arange(n)[:, None]
+        col = jnp.where(ok, count - 1, k)
+        return jnp.full((n, k), m, jnp.int32).at[row, col].set(ids, mode="drop")
+
+    def list_fn(pos, nbrs=None, extra_capacity: int = 0):
+        if pos.shape[0] != m:
+            raise ValueError(f"mirrored list: expected {m} points (N and images), got {pos.shape}")
+        if nbrs is None:
+            cl = None if cells is None else cells.allocate(pos, extra_capacity=extra_capacity)
+            ids, ok, count = candidates(pos, cl)
+            occupancy = int(jnp.max(count[:, -1]))
+            k = min(int(occupancy * mult + extra_capacity), ids.shape[1], m - 1)
+            err = partition.PartitionError(jnp.zeros((), jnp.uint8))
+            if cl is not None:
+                err = err.update(partition.PEC.CELL_LIST_OVERFLOW, cl.did_buffer_overflow)
+            return partition.NeighborList(
+                compact(ids, ok, count, k),
+                pos,
+                err.update(partition.PEC.NEIGHBOR_LIST_OVERFLOW, occupancy > k),
+                None if cl is None else cl.cell_capacity,
+                k,
+                partition.NeighborListFormat.Dense,
+                cutoff,
+                cells,
+                list_fn,
+            )
+
+        def rebuild(_):
+            err = nbrs.error
+            cl = None
+            if cells is not None:
+                cl = cells.update(pos, nbrs.cell_list_capacity)
+                err = err.update(partition.PEC.CELL_LIST_OVERFLOW, cl.did_buffer_overflow)
+            ids, ok, count = candidates(pos, cl)
+            k = nbrs.max_occupancy
+            err = err.update(partition.PEC.NEIGHBOR_LIST_OVERFLOW, jnp.max(count[:, -1]) > k)
+            return dataclasses.replace(
+                nbrs, idx=compact(ids, ok, count, k), reference_position=pos, error=err
+            )
+
+        d = pos - nbrs.reference_position
+        moved = jnp.any(jnp.sum(d * d, axis=-1) > threshold**2)
+        return jax.lax.cond(moved, rebuild, lambda _: nbrs, None)
+
+    return partition.NeighborListFns(
+        lambda pos, extra_capacity=0: list_fn(pos, extra_capacity=extra_capacity),
+        lambda pos, nbrs: list_fn(pos, nbrs),
     )
 
 
