@@ -303,41 +303,67 @@ def _jax_md_mirrored_list(cfg, n):
     )
 
 
-@pytest.mark.parametrize("cell_list", [True, False], ids=["cell_list", "no_cell_list"])
-def test_real_rows_equal_jax_md_rows(cell_list):
+@pytest.mark.parametrize(
+    "cell_list, dtype",
+    [(True, jnp.float64), (True, jnp.float32), (False, jnp.float64)],
+    ids=["cell_list", "cell_list_float32", "no_cell_list"],
+)
+def test_real_rows_equal_jax_md_rows(cell_list, dtype):
     """The mirrored scene's list holds jax-md's rows of the N real particles, entry for entry
-    (same pairs, same order), at allocation and after a rebuild, skips the rebuild for moves
-    under skin/2 and reports overflow; with and without a cell list (a box under 3 cutoffs)."""
+    (same pairs, same order), at allocation (also with extra capacity) and after rebuilds; it
+    rebuilds exactly when jax-md does (moves just under and just over skin/2), and its error
+    flags (neighbour overflow, cell-list overflow, carried over later rebuilds) are jax-md's;
+    with and without a cell list (a box under 3 cutoffs), in float64 and float32."""
     from vesph_jax.scenes.drop import DropImpact
 
     # a box under 3 cutoffs wide (a wall of 2 Δx): jax-md lists it without a cell list, every
     # point a candidate (the drop sticks out of this box, which only the solver would refuse)
     whw = 1.2 if cell_list else 0.06
     sc = DropImpact(dx=1e-3, wall_half_width=whw, height=0.5 + 1.2e-3 / 0.02, top=2.0)
-    cfg, st = sc.build(jnp.float64, mirror_x=True)
+    cfg, st = sc.build(dtype, mirror_x=True)
     n = st.n
+    fluid = np.arange(n) < cfg.n_fluid
     rng = np.random.default_rng(4)
-    jitter = rng.uniform(-0.3, 0.3, (2, n)) * cfg.dx * (np.arange(n) < cfg.n_fluid)
-    x, y = np.asarray(st.x) + jitter[0], np.asarray(st.y) + jitter[1]
-    pos = list_positions(jnp.asarray(x), jnp.asarray(y), cfg)
-    ours = neighbour_fns(cfg, n).allocate(pos)
-    ref = _jax_md_mirrored_list(cfg, n).allocate(pos)
-    assert (ours.cell_list_capacity is None) == (not cell_list)
-    assert ours.idx.shape == (n, ref.idx.shape[1])
-    np.testing.assert_array_equal(np.asarray(ours.idx), np.asarray(ref.idx[:n]))
+    x0 = np.asarray(st.x) + rng.uniform(-0.3, 0.3, n) * cfg.dx * fluid
+    y0 = np.asarray(st.y) + rng.uniform(-0.3, 0.3, n) * cfg.dx * fluid
+
+    def at(x, y):
+        return list_positions(jnp.asarray(x, dtype), jnp.asarray(y, dtype), cfg)
+
+    def same(a, b):
+        np.testing.assert_array_equal(np.asarray(a.idx), np.asarray(b.idx[:n]))
+        np.testing.assert_array_equal(
+            np.asarray(a.reference_position), np.asarray(b.reference_position)
+        )
+        assert int(a.error.code) == int(b.error.code)
+
+    ours_fns, ref_fns = neighbour_fns(cfg, n), _jax_md_mirrored_list(cfg, n)
+    for extra in (0, 7):
+        ours, ref = ours_fns.allocate(at(x0, y0), extra), ref_fns.allocate(at(x0, y0), extra)
+        assert ours.idx.shape == (n, ref.idx.shape[1])
+        assert ours.cell_list_capacity == ref.cell_list_capacity
+        assert (ours.cell_list_capacity is None) == (not cell_list)
+        same(ours, ref)
     assert not bool(did_overflow(ours))
-    # move the fluid by up to 0.4 Δx (> skin/2): both rebuild, with their allocated capacity
-    step = rng.uniform(-0.4, 0.4, (2, n)) * cfg.dx * (np.arange(n) < cfg.n_fluid)
-    pos2 = list_positions(jnp.asarray(x + step[0]), jnp.asarray(y + step[1]), cfg)
     upd = jax.jit(lambda nb, p: nb.update(p))
-    ours2, ref2 = upd(ours, pos2), upd(ref, pos2)
-    np.testing.assert_array_equal(np.asarray(ours2.idx), np.asarray(ref2.idx[:n]))
-    np.testing.assert_array_equal(np.asarray(ours2.reference_position), np.asarray(pos2))
-    assert bool(did_overflow(ours2)) == bool(did_overflow(ref2))
-    # a move under skin/2 keeps the list (and its reference positions) as they were
-    small = pos2.at[0, 0].add(0.2 * cfg.skin * cfg.dx)
-    np.testing.assert_array_equal(np.asarray(upd(ours2, small).reference_position), pos2)
-    # squash the fluid towards the wall: more neighbours than the capacity, reported
-    yq = np.where(np.arange(n) < cfg.n_fluid, 0.5 * (y - y.min()) + y.min(), y)
-    squashed = upd(ours2, list_positions(jnp.asarray(x), jnp.asarray(yq), cfg))
-    assert bool(did_overflow(squashed))
+    # move the fluid by up to 0.4 Δx (> skin/2): both rebuild, with their allocated capacity
+    x1 = x0 + rng.uniform(-0.4, 0.4, n) * cfg.dx * fluid
+    y1 = y0 + rng.uniform(-0.4, 0.4, n) * cfg.dx * fluid
+    ours, ref = upd(ours, at(x1, y1)), upd(ref, at(x1, y1))
+    same(ours, ref)
+    # one particle moved just under, then just over skin/2: rebuilt only the second time
+    for frac, rebuilt in ((0.999, False), (1.001, True)):
+        x2 = x1.copy()
+        x2[5] += frac * 0.5 * cfg.skin * cfg.dx
+        o2, r2 = upd(ours, at(x2, y1)), upd(ref, at(x2, y1))
+        same(o2, r2)
+        assert bool(jnp.any(o2.reference_position != ours.reference_position)) == rebuilt
+    # squash the fluid towards the wall: more neighbours than the capacity; the flag stays set
+    # after a rebuild back at the start positions
+    yq = np.where(fluid, 0.5 * (y0 - y0.min()) + y0.min(), y0)
+    ours, ref = upd(ours, at(x0, yq)), upd(ref, at(x0, yq))
+    same(ours, ref)
+    assert bool(did_overflow(ours))
+    ours, ref = upd(ours, at(x0, y0)), upd(ref, at(x0, y0))
+    same(ours, ref)
+    assert bool(did_overflow(ours))

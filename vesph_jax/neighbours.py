@@ -28,6 +28,8 @@ def neighbour_fns(cfg: SolverConfig, n: int):
     """jax-md `NeighborListFns` for this configuration and particle count."""
     from jax_md import partition, space
 
+    if cfg.mirror_x:
+        return _real_rows_fns(cfg, n)
     box = jnp.asarray(cfg.box, dtype=jnp.float32)
     # the box only partitions the cells: without periodic x, free-space distances give the
     # physical pairs (a periodic metric could only add pairs across the box's edges, which the
@@ -36,19 +38,13 @@ def neighbour_fns(cfg: SolverConfig, n: int):
     # drop at Δx = 4e-4 m: 11.2 → 5.9 ms, benchmarks/results/README.md "Session 7")
     displacement, _ = space.periodic(box) if cfg.periodic_x else space.free()
     nf = cfg.n_fluid
-    if cfg.mirror_x:
-        return _real_rows_fns(cfg, n)
-
-    def is_wall(k):  # point k ≥ N (mirror images) is the image of particle k − N
-        return (k % n if cfg.mirror_x else k) >= nf
 
     def mask_wall_pairs(idx):
-        n_pts = idx.shape[0]  # N, or 2N with mirror images
-        row = jnp.arange(n_pts)[:, None]
-        wall_wall = is_wall(row) & is_wall(idx) & (idx < n_pts)
+        row = jnp.arange(n)[:, None]
+        wall_wall = (row >= nf) & (idx >= nf) & (idx < n)
         # int32 as jax-md's own buffers: without a cell list (small boxes) its candidates are
         # int64 under x64, which its pruning scatters into int32 (a FutureWarning, later an error)
-        return jnp.where(wall_wall, idx.shape[0], idx).astype(jnp.int32)
+        return jnp.where(wall_wall, n, idx).astype(jnp.int32)
 
     return partition.neighbor_list(
         displacement,
@@ -72,7 +68,8 @@ def _real_rows_fns(cfg: SolverConfig, n: int):
     summation order are unchanged (`tests/test_neighbours.py::test_real_rows_equal_jax_md_rows`).
     The list is jax-md's `NeighborList`: overflow flags (neighbour and cell buffers), skin check,
     `update` and capacity behave as jax-md's. A rebuild of the half drop at Δx = 4e-4 m on its
-    spreading state: 6.1 → 3.3 ms (`benchmarks/rebuild_cost.py`).
+    spreading state: 2.33 → 1.48 ms, medians of 30 interleaved rounds
+    (`benchmarks/rebuild_cost.py --tag s17`, `benchmarks/results/rebuild_cost_s17.json`).
     """
     import jax
     from jax_md import partition
@@ -80,7 +77,8 @@ def _real_rows_fns(cfg: SolverConfig, n: int):
     m, nf = 2 * n, cfg.n_fluid
     box = jnp.asarray(cfg.box, dtype=jnp.float32)
     cutoff = cfg.r_cut + cfg.skin * cfg.dx
-    threshold = 0.5 * cfg.skin * cfg.dx
+    # jax-md's skin threshold, (dr_threshold / 2)² in float32: the same rebuild decisions
+    threshold_sq = (cfg.skin * cfg.dx / jnp.float32(2)) ** 2
     mult = cfg.capacity_multiplier
     # jax-md builds a cell list only when a cell of side r_cut + skin is under a third of the box
     cells = partition.cell_list(box, cutoff, mult) if all(cutoff < b / 3 for b in cfg.box) else None
@@ -148,7 +146,7 @@ def _real_rows_fns(cfg: SolverConfig, n: int):
             )
 
         d = pos - nbrs.reference_position
-        moved = jnp.any(jnp.sum(d * d, axis=-1) > threshold**2)
+        moved = jnp.any(jnp.sum(d * d, axis=-1) > threshold_sq)
         return jax.lax.cond(moved, rebuild, lambda _: nbrs, None)
 
     return partition.NeighborListFns(
