@@ -27,27 +27,6 @@ import jax
 import jax.numpy as jnp
 
 
-def jax_md_list(cfg, n):
-    """jax-md's `Dense` list over the 2N points with the wall–wall mask (the solver's list of
-    sessions 7–16 for mirrored scenes)."""
-    from jax_md import partition, space
-
-    def mask(idx):
-        row = jnp.arange(2 * n)[:, None]
-        wall = (row % n >= cfg.n_fluid) & (idx % n >= cfg.n_fluid) & (idx < 2 * n)
-        return jnp.where(wall, 2 * n, idx).astype(jnp.int32)
-
-    return partition.neighbor_list(
-        space.free()[0],
-        jnp.asarray(cfg.box, jnp.float32),
-        r_cutoff=cfg.r_cut,
-        dr_threshold=cfg.skin * cfg.dx,
-        capacity_multiplier=cfg.capacity_multiplier,
-        custom_mask_function=mask,
-        format=partition.Dense,
-    )
-
-
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dx", type=float, default=4e-4)
@@ -58,12 +37,12 @@ def main(argv=None):
     sys.path.insert(0, str(Path(__file__).parent))
     import step_speed as ss
 
-    from vesph_jax.neighbours import list_positions
+    from vesph_jax.neighbours import jax_md_mirrored_fns, list_positions
 
     d = ss.drop_case(args.dx, jnp.float64, 200, 600, 1, parts=False, solver={"mirror_x": True})
     st, _, cfg, prm, dt = d["_state"]
     f_new, (st, nb_new, steps) = d["_timer"]
-    nb_old = jax_md_list(cfg, st.n).allocate(list_positions(st.x, st.y, cfg))
+    nb_old = jax_md_mirrored_fns(cfg, st.n).allocate(list_positions(st.x, st.y, cfg))
     f_old, compile_old = ss._compile(ss.step_loop(prm, cfg, dt), st, nb_old, steps)
     out_new, out_old = f_new(st, nb_new, steps), f_old(st, nb_old, steps)
     identical = all(

@@ -19,7 +19,12 @@ import pytest
 
 from vesph_jax import equations as eq
 from vesph_jax.config import SolverConfig
-from vesph_jax.neighbours import did_overflow, list_positions, neighbour_fns
+from vesph_jax.neighbours import (
+    did_overflow,
+    jax_md_mirrored_fns,
+    list_positions,
+    neighbour_fns,
+)
 
 DX = 1e-3
 NXF, NYF = 20, 10  # fluid block
@@ -282,27 +287,6 @@ def test_dense_wall_rows_too_few_slots_detected():
     assert not bool(ok)
 
 
-def _jax_md_mirrored_list(cfg, n):
-    """jax-md's own `Dense` list over the 2N points of a mirrored scene (all 2N rows), with the
-    wall–wall mask: the list the solver used before `neighbours._real_rows_fns`."""
-    from jax_md import partition, space
-
-    def mask(idx):
-        row = jnp.arange(2 * n)[:, None]
-        wall = (row % n >= cfg.n_fluid) & (idx % n >= cfg.n_fluid) & (idx < 2 * n)
-        return jnp.where(wall, 2 * n, idx).astype(jnp.int32)
-
-    return partition.neighbor_list(
-        space.free()[0],
-        jnp.asarray(cfg.box, jnp.float32),
-        r_cutoff=cfg.r_cut,
-        dr_threshold=cfg.skin * cfg.dx,
-        capacity_multiplier=cfg.capacity_multiplier,
-        custom_mask_function=mask,
-        format=partition.Dense,
-    )
-
-
 @pytest.mark.parametrize(
     "cell_list, dtype",
     [(True, jnp.float64), (True, jnp.float32), (False, jnp.float64)],
@@ -337,7 +321,7 @@ def test_real_rows_equal_jax_md_rows(cell_list, dtype):
         )
         assert int(a.error.code) == int(b.error.code)
 
-    ours_fns, ref_fns = neighbour_fns(cfg, n), _jax_md_mirrored_list(cfg, n)
+    ours_fns, ref_fns = neighbour_fns(cfg, n), jax_md_mirrored_fns(cfg, n)
     for extra in (0, 7):
         ours, ref = ours_fns.allocate(at(x0, y0), extra), ref_fns.allocate(at(x0, y0), extra)
         assert ours.idx.shape == (n, ref.idx.shape[1])

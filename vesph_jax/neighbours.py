@@ -155,6 +155,29 @@ def _real_rows_fns(cfg: SolverConfig, n: int):
     )
 
 
+def jax_md_mirrored_fns(cfg: SolverConfig, n: int):
+    """jax-md's own `Dense` list over the 2N points of a mirrored scene, with all 2N rows and
+    the wall–wall mask: the solver's list of sessions 7–16, kept as the reference that
+    `_real_rows_fns` is tested and timed against (`tests/test_neighbours.py`,
+    `benchmarks/real_rows_ab.py`)."""
+    from jax_md import partition, space
+
+    def mask(idx):
+        row = jnp.arange(2 * n)[:, None]
+        wall = (row % n >= cfg.n_fluid) & (idx % n >= cfg.n_fluid) & (idx < 2 * n)
+        return jnp.where(wall, 2 * n, idx).astype(jnp.int32)
+
+    return partition.neighbor_list(
+        space.free()[0],
+        jnp.asarray(cfg.box, jnp.float32),
+        r_cutoff=cfg.r_cut,
+        dr_threshold=cfg.skin * cfg.dx,
+        capacity_multiplier=cfg.capacity_multiplier,
+        custom_mask_function=mask,
+        format=partition.Dense,
+    )
+
+
 def list_positions(x, y, cfg: SolverConfig):
     """(N, 2) positions in the neighbour box frame [0, Lx) × [0, Ly); (2N, 2) with the mirror
     images (−x, y) after the particles when `cfg.mirror_x`."""
