@@ -49,7 +49,8 @@ def main(argv=None):
         bool(jnp.all(a == b))
         for a, b in zip(jax.tree.leaves(out_new[0]), jax.tree.leaves(out_old[0]), strict=True)
     )
-    bare = ss.bare_case(2000, args.dx, jnp.float64, steps, 1)
+    # the bare step at the whole drop's fluid count, as `step_speed.py` sizes it (N = 1,936 at 4e-4)
+    bare = ss.bare_case(2 * cfg.n_fluid, args.dx, jnp.float64, steps, 1)
     progs = {
         "solver's list (N rows)": (f_new, (st, nb_new, steps)),
         "jax-md's list (2N rows)": (f_old, (st, nb_old, steps)),
