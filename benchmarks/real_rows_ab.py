@@ -51,22 +51,17 @@ def main(argv=None):
     )
     # the bare step at the whole drop's fluid count, as `step_speed.py` sizes it (N = 1,936 at 4e-4)
     bare = ss.bare_case(2 * cfg.n_fluid, args.dx, jnp.float64, steps, 1)
-    progs = {
-        "solver's list (N rows)": (f_new, (st, nb_new, steps)),
-        "jax-md's list (2N rows)": (f_old, (st, nb_old, steps)),
-        "bare two-pass step": bare["_timer"],
+    old = {"_timer": (f_old, (st, nb_old, steps)), "steps": steps, "n_fluid": cfg.n_fluid}
+    old["n_fluid_represented"] = d["n_fluid_represented"]
+    names = ["solver's list (N rows)", "jax-md's list (2N rows)", "bare two-pass step"]
+    rounds = ss._interleaved([d, old, bare], args.repeats)
+    ms = {k: c["step_ms"] for k, c in zip(names, (d, old, bare), strict=True)}
+    bare_rate = bare["particle_steps_per_s"]
+    ratio = {
+        k: c["represented_fluid_particle_steps_per_s"] / bare_rate
+        for k, c in zip(names[:2], (d, old), strict=True)
     }
-    times = {k: [] for k in progs}
-    for _ in range(args.repeats):
-        for k, (f, a) in progs.items():
-            t0 = time.perf_counter()
-            jax.block_until_ready(f(*a))
-            times[k].append(1e3 * (time.perf_counter() - t0) / steps)
-    ms = {k: statistics.median(v) for k, v in times.items()}
-    represented = 2 * cfg.n_fluid
-    bare_rate = bare["n"] / ms["bare two-pass step"]
-    ratio = {k: (represented / ms[k]) / bare_rate for k in list(progs)[:2]}
-    per_round = [o / n for n, o in zip(*(times[k] for k in list(progs)[:2]), strict=True)]
+    per_round = [o / n for n, o in zip(rounds[0], rounds[1], strict=True)]
     out = {
         "command": " ".join(["real_rows_ab.py"] + (argv or sys.argv[1:])),
         "device": str(jax.devices()[0]),

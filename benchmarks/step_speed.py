@@ -59,7 +59,7 @@ def _interleaved(cases, repeats):
     its compiled program in `_timer`) in interleaved rounds, one call of each per round, and
     replace their step times and throughputs with the medians: the ratios then compare
     programs that ran side by side through the same machine load (this CPU's speed drifts by
-    up to 1.4× within minutes)."""
+    up to 1.4× within minutes). Returns each case's per-round times [s], in `cases`' order."""
     cases = [c for c in cases if c is not None]
     times = [[] for _ in cases]
     for _ in range(repeats):
@@ -78,6 +78,7 @@ def _interleaved(cases, repeats):
             c["represented_fluid_particle_steps_per_s"] = c["n_fluid_represented"] * steps / t
         else:
             c["particle_steps_per_s"] = c["n"] * steps / t
+    return times
 
 
 def _compile(fn, *args):

@@ -26,10 +26,16 @@ from .config import SolverConfig
 
 def neighbour_fns(cfg: SolverConfig, n: int):
     """jax-md `NeighborListFns` for this configuration and particle count."""
-    from jax_md import partition, space
-
     if cfg.mirror_x:
         return _real_rows_fns(cfg, n)
+    return _jax_md_fns(cfg, n, n)
+
+
+def _jax_md_fns(cfg: SolverConfig, n: int, n_points: int):
+    """jax-md's own list over `n_points` points (the N particles, then with mirror images their
+    N images: point k is particle k mod N), one row per point, wall–wall pairs masked."""
+    from jax_md import partition, space
+
     box = jnp.asarray(cfg.box, dtype=jnp.float32)
     # the box only partitions the cells: without periodic x, free-space distances give the
     # physical pairs (a periodic metric could only add pairs across the box's edges, which the
@@ -40,11 +46,11 @@ def neighbour_fns(cfg: SolverConfig, n: int):
     nf = cfg.n_fluid
 
     def mask_wall_pairs(idx):
-        row = jnp.arange(n)[:, None]
-        wall_wall = (row >= nf) & (idx >= nf) & (idx < n)
+        row = jnp.arange(n_points)[:, None]
+        wall_wall = (row % n >= nf) & (idx % n >= nf) & (idx < n_points)
         # int32 as jax-md's own buffers: without a cell list (small boxes) its candidates are
         # int64 under x64, which its pruning scatters into int32 (a FutureWarning, later an error)
-        return jnp.where(wall_wall, n, idx).astype(jnp.int32)
+        return jnp.where(wall_wall, n_points, idx).astype(jnp.int32)
 
     return partition.neighbor_list(
         displacement,
@@ -160,22 +166,7 @@ def jax_md_mirrored_fns(cfg: SolverConfig, n: int):
     the wall–wall mask: the solver's list of sessions 7–16, kept as the reference that
     `_real_rows_fns` is tested and timed against (`tests/test_neighbours.py`,
     `benchmarks/real_rows_ab.py`)."""
-    from jax_md import partition, space
-
-    def mask(idx):
-        row = jnp.arange(2 * n)[:, None]
-        wall = (row % n >= cfg.n_fluid) & (idx % n >= cfg.n_fluid) & (idx < 2 * n)
-        return jnp.where(wall, 2 * n, idx).astype(jnp.int32)
-
-    return partition.neighbor_list(
-        space.free()[0],
-        jnp.asarray(cfg.box, jnp.float32),
-        r_cutoff=cfg.r_cut,
-        dr_threshold=cfg.skin * cfg.dx,
-        capacity_multiplier=cfg.capacity_multiplier,
-        custom_mask_function=mask,
-        format=partition.Dense,
-    )
+    return _jax_md_fns(cfg, n, 2 * n)
 
 
 def list_positions(x, y, cfg: SolverConfig):
