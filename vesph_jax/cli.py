@@ -188,6 +188,15 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     _add_run_flags(r, d, lists=False, out_default="vesph_run.h5")
+    r.add_argument(
+        "--accuracy",
+        type=float,
+        default=None,
+        metavar="TOL",
+        help="pick --dx and --precision for a relative error TOL of one run's d_max and d_min "
+        "(e.g. 0.03), from the measured speed-accuracy front of the validation case "
+        "(benchmarks/results/speed_accuracy.png); not with --dx, --precision or --dt",
+    )
     sw = subs.add_parser(
         "sweep",
         help="run a vmapped batch of drop impacts over lists of Re, Wi, beta",
@@ -424,6 +433,31 @@ def _check_output(path: str, flag: str) -> str:
     return path
 
 
+def _given(tokens: list[str], flag: str) -> bool:
+    return any(t == flag or t.startswith(flag + "=") for t in tokens)
+
+
+def _apply_accuracy(args) -> None:
+    """`--accuracy TOL`: set args.dx and args.precision from the measured front (`accuracy`)."""
+    from . import accuracy
+
+    tokens = getattr(args, "given_tokens", [])
+    for flag in ("--dx", "--precision"):
+        if _given(tokens, flag):
+            raise UsageError(f"--accuracy picks --dx and --precision: drop {flag} or --accuracy")
+    if args.dt != "auto":
+        raise UsageError(
+            f"--accuracy was measured with --dt auto (the front's runs), got --dt {args.dt!r}"
+        )
+    try:
+        row = accuracy.pick(args.accuracy)
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    args.dx, args.precision = row["dx"], row["precision"]
+    if not args.quiet:
+        print(f"vesph: --accuracy {args.accuracy:g}: {accuracy.describe(row)}", file=sys.stderr)
+
+
 def options_from_args(args):
     """Check the `run` arguments and build `RunOptions` (raises UsageError)."""
     for flag, v in (
@@ -442,6 +476,8 @@ def options_from_args(args):
     scene, solver, run = parse_settings(args.settings)
     from .drop_run import RunOptions
 
+    if getattr(args, "accuracy", None) is not None:
+        _apply_accuracy(args)
     opts = RunOptions(
         re=args.re,
         wi=args.wi,
@@ -645,7 +681,9 @@ def _apply_config(parser, argv: list[str], path: str, sub=None):
         flags, settings = load(path, _flag_table(sub))
     except RunFileError as e:
         raise UsageError(f"--config: {e}") from None
-    args = parser.parse_args([argv[0], *_flag_tokens(sub, flags), *argv[1:]])
+    tokens = [argv[0], *_flag_tokens(sub, flags), *argv[1:]]
+    args = parser.parse_args(tokens)
+    args.given_tokens = tokens
     args.settings = [f"{k}={v}" for k, v in settings.items()] + list(args.settings)
     return args
 
@@ -1059,6 +1097,7 @@ def main(argv: list[str] | None = None) -> int:
             parser.print_help(sys.stderr)
             return EXIT_USAGE
         if args.command == "run":
+            args.given_tokens = argv
             if args.config is not None:
                 args = _apply_config(parser, argv, args.config)
             return cmd_run(args, argv)
