@@ -64,6 +64,19 @@ def main(argv=None) -> None:
         json.dumps(
             {
                 "command": "python benchmarks/front_timing.py " + " ".join(argv or sys.argv[1:]),
+                "commit": subprocess.run(
+                    ["git", "describe", "--always", "--dirty"],
+                    cwd=OUT.parent,
+                    capture_output=True,
+                    text=True,
+                    check=False,
+                ).stdout.strip(),
+                "jax": subprocess.run(
+                    [sys.executable, "-c", "import jax; print(jax.__version__)"],
+                    capture_output=True,
+                    text=True,
+                    check=False,
+                ).stdout.strip(),
                 "machine": platform.platform(),
                 "cpus": os.cpu_count(),
                 "what": "vesph run end to end (imports, compile, run, HDF5), the validation case "

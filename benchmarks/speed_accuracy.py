@@ -1,39 +1,46 @@
 """The speed–accuracy chart of the drop impact, and the front `vesph run --accuracy` picks from.
 
-    python benchmarks/speed_accuracy.py            # today's defaults (session 13 on)
-    python benchmarks/speed_accuracy.py --legacy   # the chart of sessions 1–12's defaults
+    python benchmarks/speed_accuracy.py                 # the chart of today's defaults
+    python benchmarks/speed_accuracy.py --write-front   # ... and vesph_jax/data/accuracy_front.json
+    python benchmarks/speed_accuracy.py --legacy        # the chart of sessions 1–12's defaults
 
 No runs of its own: it charts measured runs of the validation case (Re = 5, Wi = 1, β = 0.1, T to
-6) with today's defaults (the released wall, the velocity bound 4 × the impact speed):
+6) with today's defaults (session 13 on: the released wall, the velocity bound 4 × the impact
+speed):
 
-* the ensembles of `perturbation_sensitivity.py` (runs whose initial lattice is perturbed by
-  ε = 1e-4 Δx, one record per run, grouped by Δx, precision, Δt policy and kernel; only the
-  records of `TODAY_COMMITS`, the code of sessions 13 on) and of `drop_convergence.py
-  --ensemble` at 2.5e-4 and 1.6e-4;
+* the ensembles of `perturbation_sensitivity.py` (records of runs whose initial lattice is
+  perturbed by ε = 1e-4 Δx; only those of `TODAY_COMMITS`; grouped by Δx, precision, Δt and
+  kernel) and of `drop_convergence.py --eps 1e-4` at 2.5e-4 and 1.6e-4 m;
 * the exact-lattice Δx ladders of `drop_convergence.py` (the cubic spline, the default, and the
   Wendland C2 kernel);
 * session 12's single runs at other constant Δt (`contact_line.py`, the released wall with the
-  bound 1.5: Δt 1.22×, 1.02× and 0.61× today's automatic one).
+  bound 1.5: Δt 1.22×, 1.01× and 0.61× today's automatic one).
 
-For each configuration it gives the signed error of the mean of d_max and d_min against a
-reference, relative to it, with two standard errors, and the **single-run error bound**
-|mean − reference| + 2 s.d. of single runs (for a configuration of fewer than three runs the
-s.d. is borrowed from the ensemble of the same precision nearest in Δx, and the row says so).
-The reference is the Richardson estimate of the exact-lattice cubic ladder where its finest
-three runs converge monotonically with an observed order in [0.5, 3], else its finest run
-(Δx = 1e-4 today: no order). That reference is one run, so it carries a single run's scatter:
-the s.d. of the ensemble at the finest Δx that has one (1.6e-4), stated as the reference's
-uncertainty. Wall time: for the automatic-Δt cubic ensembles that `front_timing.py` timed, its
-median of `vesph run` end to end, alone on the machine in interleaved rounds; otherwise the
-median rollout time of the configuration's runs plus the largest compile time among them (a fresh `vesph run`-like cost, imports excluded); most ensemble runs
-shared the 2-core CPU with one other run, so they can be up to ~2× the time of a run alone (the
-float64 validation run alone: 26–29 s of rollout, 47–50 s end to end, session 17).
+The reference is the Richardson estimate of the exact-lattice cubic ladder where its finest three
+runs converge monotonically with an observed order in [0.5, 3], else its finest run (Δx = 1e-4
+today: no order). For each configuration the chart gives the signed error of the mean of d_max
+and d_min relative to the reference with its 95 % confidence interval (Student t), and, for
+ensembles, the single-run error of `vesph_jax.accuracy` (an approximate 95 % range of one run's
+deviation from the reference, which includes the reference's own single-run scatter: the s.d.
+pooled over the cubic float64 ensembles finer than 4e-4). Single runs have no s.d. and no
+single-run error.
 
-The Pareto front of the single-run error bound (max over d_max and d_min) against wall time,
-over the configurations `vesph run` can be told with `--dx` and `--precision` at the automatic
-Δt and the default kernel, goes to `vesph_jax/data/accuracy_front.json`: `vesph run
---accuracy TOL` picks its cheapest row whose bound is ≤ TOL. The Re = 0.2 bounce gets the same
-chart for h_max (its ladder and its ensembles at 8e-4 and 4e-4; reference by the same rule).
+Two caveats of the inputs: `drop_convergence.py` saves every 0.05 (the reference, the ladders and
+the 2.5e-4 / 1.6e-4 ensembles), `vesph run` and `perturbation_sensitivity.py` every 0.1; the
+finer grid raises d_max by 0.04–0.10 % over the ladder (d_min unchanged) and makes the automatic
+Δt 0.3 % and 0.2 % smaller at 2.5e-4 and 1.6e-4. And a record's commit ends in "-dirty" when an
+earlier run of the same checkout had already appended to the results file (the only change).
+
+Wall time: for the automatic-Δt cubic ensembles that `front_timing.py` timed, its median of
+`vesph run` end to end, alone on the machine, in interleaved rounds; otherwise the median rollout
+of the configuration's runs plus the largest compile and list allocation among them (most of
+those runs shared the 2-core CPU with one other run: up to ~2× the time alone).
+
+`--write-front` writes, per precision, the Pareto front of the single-run error against wall time
+over the automatic-Δt cubic ensembles (what `vesph run --accuracy` can select with `--dx`) to
+`vesph_jax/data/accuracy_front.json`, with its provenance. The Re = 0.2 bounce gets the same chart
+for h_max (its ladder and its ensembles at 8e-4 and 4e-4; reference by the same rule; those runs
+predate session 13's bound 4, which does not change their Δt: the viscous limit sets it).
 
 Writes ``benchmarks/results/speed_accuracy.json`` and ``.png`` (``--legacy``:
 ``speed_accuracy_s12.json`` / ``.png``, the chart of sessions 1–12's model, with the Adami wall
@@ -43,6 +50,8 @@ as is and the bound 1.5).
 from __future__ import annotations
 
 import argparse
+import datetime
+import hashlib
 import json
 import statistics
 import subprocess
@@ -50,13 +59,17 @@ from pathlib import Path
 
 import numpy as np
 
+from vesph_jax import accuracy
+from vesph_jax.accuracy import QUANTITIES, pareto, prediction_factor, single_run_error, t_quantile
+
 RESULTS = Path(__file__).resolve().parent / "results"
 FRONT = Path(__file__).resolve().parents[1] / "vesph_jax" / "data" / "accuracy_front.json"
 
 #: the commits (prefixes) whose `perturbation_sensitivity.py` records ran today's defaults
 #: (sessions 13–18; the first-order step, α = 0.1, the Adami wall as is or the bound 1.5 before
-#: them). e2a5627's two float32 records repeat cd728ff's seeds 0 and 1 to the last digit and
-#: 5659ef5's ran the Kahan position sums (an option, off by default): both left out.
+#: them: at 4e-4 those have Δt = 1.04e-5 s, today's automatic Δt is 8.55e-6 s). e2a5627's two
+#: float32 records repeat cd728ff's seeds 0 and 1 to the last digit, and 5659ef5's ran the
+#: Kahan position sums (an option, off by default): both left out.
 TODAY_COMMITS = (
     "cd728ff",
     "1e95eb4",
@@ -67,7 +80,18 @@ TODAY_COMMITS = (
     "aecc099",
     "1eab17e",
 )
-QUANTITIES = ("d_max", "d_min")
+#: SolverConfig's name of the default kernel (records without a kernel ran it)
+CUBIC = "cubic"
+INPUTS = (
+    "perturbation_sensitivity.json",
+    "drop_convergence_validation.json",
+    "drop_convergence_validation_ensemble.json",
+    "drop_convergence_validation_wendland.json",
+    "contact_line_released.json",
+    "drop_convergence_re0.2.json",
+    "drop_convergence_re0.2_ensemble.json",
+    "front_timing.json",
+)
 
 
 def _reference(conv, q):
@@ -81,28 +105,13 @@ def _reference(conv, q):
 
 
 def _wall(timings: list[dict]) -> float:
-    """Median rollout time plus the largest compile time of a configuration's runs [s]."""
+    """Median rollout plus the largest compile + list allocation of a configuration's runs [s]."""
     run = statistics.median(t["run"] for t in timings)
     return run + max(t.get("compile", 0.0) + t.get("allocate", 0.0) for t in timings)
 
 
-def _dt_label(policy, dt) -> str:
-    if policy in ("auto", "paper"):
-        return {"auto": "auto Δt", "paper": "paper's Δt (1e-6 s)"}[policy]
-    return f"Δt {float(dt):.3g} s"
-
-
-def _group_records(records: list[dict]) -> dict:
-    groups: dict = {}
-    for r in records:
-        key = (
-            float(r.get("dx", 4e-4)),
-            r["precision"],
-            r["dt_policy"],
-            r.get("solver", {}).get("kernel", "cubic_spline"),
-        )
-        groups.setdefault(key, []).append(r)
-    return groups
+def _kernel(r: dict) -> str:
+    return (r.get("solver") or {}).get("kernel", CUBIC)
 
 
 def _ladder_run(r: dict, name: str) -> dict:
@@ -128,14 +137,23 @@ def ensemble_configurations() -> list[dict]:
         if str(r.get("commit", ""))[:7] in TODAY_COMMITS
         and r["eps"] == 1e-4
         and r["mirror_x"]
-        and set(r.get("solver", {})) <= {"kernel"}
+        and set(r.get("solver") or {}) <= {"kernel"}
     ]
-    for name in ("drop_convergence_validation_ensemble.json",):
-        for r in json.loads((RESULTS / name).read_text())["runs"]:
-            if abs(r["dx"] - 4e-4) > 1e-12:  # 4e-4 runs: perturbation_sensitivity.py's records
-                recs.append(dict(_ladder_run(r, name), solver={}, timing=r["timing"]))
+    name = "drop_convergence_validation_ensemble.json"
+    for r in json.loads((RESULTS / name).read_text())["runs"]:
+        # its four 4e-4 runs (session 13) are left to perturbation_sensitivity.py's 4e-4
+        # ensembles, which hold more runs of the same configuration
+        if abs(r["dx"] - 4e-4) > 1e-12:
+            recs.append(dict(_ladder_run(r, name), solver={}, timing=r["timing"]))
+    groups: dict = {}
+    for r in recs:
+        key = (float(r.get("dx", 4e-4)), r["precision"], str(r["dt_policy"]), _kernel(r))
+        groups.setdefault(key, []).append(r)
     rows = []
-    for (dx, prec, policy, kernel), rs in sorted(_group_records(recs).items(), key=str):
+    for (dx, prec, policy, kernel), rs in sorted(groups.items(), key=str):
+        dts = {round(r["dt"], 15) for r in rs}
+        if len(dts) != 1:
+            raise ValueError(f"records of {dx, prec, policy, kernel} ran different Δt: {dts}")
         row = dict(
             dx=dx,
             precision=prec,
@@ -160,7 +178,7 @@ def single_configurations() -> list[dict]:
     """Exact-lattice ladders and session 12's constant-Δt runs: one run per row."""
     rows = []
     for name, kernel in (
-        ("drop_convergence_validation.json", "cubic_spline"),
+        ("drop_convergence_validation.json", CUBIC),
         ("drop_convergence_validation_wendland.json", "wendland_c2"),
     ):
         for r in json.loads((RESULTS / name).read_text())["runs"]:
@@ -175,6 +193,7 @@ def single_configurations() -> list[dict]:
             )
     runs = json.loads((RESULTS / "contact_line_released.json").read_text())["runs"]
     for key, r in runs.items():
+        # `released dx=0.0004 div=…` (the `released_series` run repeats div=1)
         if not key.startswith("released dx=0.0004"):
             continue
         rows.append(
@@ -184,7 +203,7 @@ def single_configurations() -> list[dict]:
                 dt_policy=f"{r['dt']:.4g}",
                 dt=r["dt"],
                 n_steps=r["steps"],
-                kernel="cubic_spline",
+                kernel=CUBIC,
                 n=1,
                 exact_lattice=True,
                 # session 12's code, saves every 0.05: its wall time is not today's
@@ -195,14 +214,7 @@ def single_configurations() -> list[dict]:
                 source=f"contact_line_released.json ({key}; session 12, bound 1.5)",
             )
         )
-    # the released_series run repeats `released dx=0.0004 div=1` (the same numbers)
-    seen, out = set(), []
-    for r in rows:
-        k = (r["dx"], r["dt"], r["kernel"], r["d_max"])
-        if k not in seen:
-            seen.add(k)
-            out.append(r)
-    return out
+    return rows
 
 
 def _family(row) -> str:
@@ -220,47 +232,74 @@ def _label(row) -> str:
     s = f"{row['dx'] * 1e4:g}e-4"
     if row["precision"] == "float32":
         s += " f32"
-    if row["dt_policy"] != "auto":
-        s += ", " + _dt_label(row["dt_policy"], row["dt"])
+    if row["dt_policy"] == "paper":
+        s += ", paper's Δt"
+    elif row["dt_policy"] != "auto":
+        s += f", Δt {row['dt']:.3g} s"
     if row["kernel"] == "wendland_c2":
         s += ", W"
     return s + (" exact" if row.get("exact_lattice") else f" (n={row['n']})")
 
 
-def attach_errors(rows, refs, ens_rows):
-    """Signed relative error of the mean, 2 s.e., and the single-run bound |bias| + 2 s.d."""
+def reference_uncertainty(ens_rows, refs) -> dict:
+    """The single-run scatter of the reference (one run at the finest Δx): the s.d. pooled over
+    the cubic float64 automatic-Δt ensembles finer than 4e-4 (relative), and k_r = t₀.₉₇₅ at the
+    pooled degrees of freedom."""
+    fine = [
+        e
+        for e in ens_rows
+        if e["kernel"] == CUBIC
+        and e["precision"] == "float64"
+        and e["dt_policy"] == "auto"
+        and e["dx"] < 4e-4 - 1e-12
+        and e["n"] >= 2
+    ]
+    df = sum(e["n"] - 1 for e in fine)
+    sd = {
+        q: float(np.sqrt(sum((e["n"] - 1) * e[f"{q}_sd"] ** 2 for e in fine) / df)) / refs[q][0]
+        for q in QUANTITIES
+    }
+    k = t_quantile(df)
+    return {
+        "from": [f"Δx {e['dx']:g}, n = {e['n']}" for e in fine],
+        "df": df,
+        "k": k,
+        "sd": sd,
+        "halfwidth": {q: k * sd[q] for q in QUANTITIES},
+    }
+
+
+def attach_errors(rows, refs, unc):
+    """Signed relative error of the mean, its 95 % CI, and (ensembles) the single-run error."""
     for row in rows:
+        row["family"] = _family(row)
+        row["label"] = _label(row)
         row["is_reference"] = bool(row.get("exact_lattice")) and all(
             row[q] == refs[q][0] for q in QUANTITIES
         )
-        row["family"] = _family(row)
-        row["label"] = _label(row)
+        n = row["n"]
         for q in QUANTITIES:
             ref = refs[q][0]
             row[f"rel_err_{q}"] = (row[q] - ref) / ref
-            sd, borrowed = row.get(f"{q}_sd"), None
-            if sd is None or row["n"] < 3:
-                same = [
-                    e
-                    for e in ens_rows
-                    if e["precision"] == row["precision"]
-                    and e["kernel"] == row["kernel"]
-                    and e["n"] >= 3
-                ] or [e for e in ens_rows if e["precision"] == row["precision"] and e["n"] >= 3]
-                near = min(same, key=lambda e: (abs(np.log(e["dx"] / row["dx"])), -e["n"]))
-                sd, borrowed = near[f"{q}_sd"], _label(near)
-            row[f"rel_se2_{q}"] = 2 * sd / np.sqrt(row["n"]) / ref
-            row[f"single_run_bound_{q}"] = abs(row[q] - ref) / ref + 2 * sd / ref
-            row[f"sd_borrowed_from_{q}"] = borrowed
-        row["single_run_bound"] = max(row[f"single_run_bound_{q}"] for q in QUANTITIES)
+            sd = row.get(f"{q}_sd")
+            row[f"rel_sd_{q}"] = None if sd is None else sd / ref
+            row[f"rel_ci95_{q}"] = None if sd is None else t_quantile(n - 1) * sd / np.sqrt(n) / ref
+            row[f"single_run_error_{q}"] = (
+                None
+                if sd is None
+                else single_run_error(row[f"rel_err_{q}"], sd / ref, n, unc["halfwidth"][q])
+            )
+        errs = [row[f"single_run_error_{q}"] for q in QUANTITIES]
+        row["single_run_error"] = None if None in errs else max(errs)
+        row["prediction_factor"] = prediction_factor(n) if n >= 2 else None
 
 
-def apply_front_timing(rows) -> bool:
+def apply_front_timing(rows) -> None:
     """Replace the wall time of the automatic-Δt cubic ensembles by `front_timing.py`'s median of
     `vesph run` end to end, measured alone in interleaved rounds, where it has one."""
     path = RESULTS / "front_timing.json"
     if not path.exists():
-        return False
+        return
     timed = {(r["dx"], r["precision"]): r for r in json.loads(path.read_text())["rows"]}
     for row in rows:
         t = timed.get((row["dx"], row["precision"]))
@@ -268,40 +307,11 @@ def apply_front_timing(rows) -> bool:
             t is not None
             and not row.get("exact_lattice")
             and row["dt_policy"] == "auto"
-            and row["kernel"] == "cubic_spline"
+            and row["kernel"] == CUBIC
         ):
             row["wall_s_ensemble"] = row["wall_s"]
             row["wall_s"] = t["wall_s"]
-            row["wall_source"] = "front_timing.json (vesph run end to end, alone, median)"
-    return True
-
-
-def pareto(rows, key):
-    front, best = [], np.inf
-    for p in sorted(rows, key=lambda p: p["wall_s"]):
-        if p[key] < best:
-            front.append(p)
-            best = p[key]
-    return front
-
-
-def reference_uncertainty(ens_rows, refs) -> dict:
-    """The s.d. of single runs at the finest Δx with an ensemble (cubic, float64): the scatter the
-    single-run reference carries, relative to the reference."""
-    cands = [
-        e
-        for e in ens_rows
-        if e["kernel"] == "cubic_spline"
-        and e["precision"] == "float64"
-        and e["dt_policy"] == "auto"
-        and e["n"] >= 3
-    ]
-    fin = min(cands, key=lambda e: e["dx"])
-    return {
-        "dx": fin["dx"],
-        "n": fin["n"],
-        **{f"rel_sd_{q}": fin[f"{q}_sd"] / refs[q][0] for q in QUANTITIES},
-    }
+            row["wall_source"] = "front_timing.json: vesph run end to end, alone, median"
 
 
 def re02_points():
@@ -335,61 +345,39 @@ def re02_points():
     return {"reference": [ref, how], "points": rows}
 
 
-def write_front(rows, refs, unc, command: str) -> list[dict]:
-    """The CLI's table: the front over what `--dx` and `--precision` select (automatic Δt,
-    cubic kernel), each row with its measured errors."""
-    cli = [
+def cli_front(rows) -> dict[str, list[dict]]:
+    """Per precision, the front over what `vesph run --accuracy` selects with `--dx`: the
+    automatic-Δt cubic ensembles."""
+    cands = [
         r
         for r in rows
-        if r["dt_policy"] == "auto"
-        and r["kernel"] == "cubic_spline"
-        and not r.get("is_reference")  # its error is zero by construction
+        if r["single_run_error"] is not None
+        and r["dt_policy"] == "auto"
+        and r["kernel"] == CUBIC
+        and not r.get("exact_lattice")
     ]
-    # per (Δx, precision) the ensemble, else the exact-lattice run
-    best: dict = {}
-    for r in cli:
-        k = (r["dx"], r["precision"])
-        if k not in best or r["n"] > best[k]["n"]:
-            best[k] = r
-    front = pareto(list(best.values()), "single_run_bound")
-    keep = (
-        "dx",
-        "precision",
-        "n",
-        "wall_s",
-        "single_run_bound",
-        "single_run_bound_d_max",
-        "single_run_bound_d_min",
-        "rel_err_d_max",
-        "rel_err_d_min",
-        "min_pair_over_dx",
-        "source",
-        "wall_source",
-    )
-    table = {
-        "what": "the Pareto front of the single-run error bound |mean - reference| + 2 s.d. "
-        "(relative; the larger of d_max and d_min) against wall time, for the validation case "
-        "(Re = 5, Wi = 1, beta = 0.1, T to 6) at the automatic time step with the cubic spline",
-        "command": command,
-        "reference": {q: {"value": refs[q][0], "how": refs[q][1]} for q in QUANTITIES},
-        "reference_uncertainty": unc,
-        "wall_time": "per row (wall_source): vesph run end to end alone, the median of "
-        "interleaved rounds (front_timing.json), or the median rollout + largest compile of "
-        "the ensemble's runs, most of them beside one other run (up to ~2x the time alone); "
-        "2-core CPU",
-        "rows": [
-            {
-                k: r.get(k, "ensemble runs (median rollout + compile)")
-                if k == "wall_source"
-                else r[k]
-                for k in keep
-            }
-            for r in front
-        ],
-    }
-    FRONT.parent.mkdir(exist_ok=True)
-    FRONT.write_text(json.dumps(table, indent=1) + "\n")
-    return front
+    return accuracy.build_front(cands)
+
+
+FRONT_KEYS = (
+    "dx",
+    "precision",
+    "n",
+    "wall_s",
+    "wall_source",
+    "single_run_error",
+    "single_run_error_d_max",
+    "single_run_error_d_min",
+    "rel_err_d_max",
+    "rel_err_d_min",
+    "rel_sd_d_max",
+    "rel_sd_d_min",
+    "prediction_factor",
+    "min_pair_over_dx",
+    "dt",
+    "n_steps",
+    "source",
+)
 
 
 def _commit() -> str:
@@ -405,7 +393,37 @@ def _commit() -> str:
         return ""
 
 
-def main_today():
+def write_front(fronts, refs, unc) -> None:
+    default = "ensemble runs: median rollout + largest compile (often beside another run)"
+    table = {
+        "what": "per precision, the Pareto front of the single-run error (an approximate 95 % "
+        "range of one run's deviation from the reference, relative; the larger of d_max and "
+        "d_min; vesph_jax/accuracy.py) against wall time, for the validation case (Re = 5, "
+        "Wi = 1, beta = 0.1, T to 6, the drop's defaults, the automatic time step)",
+        "command": "python benchmarks/speed_accuracy.py --write-front",
+        "commit": _commit(),
+        "date": datetime.date.today().isoformat(),
+        "record_commits": list(TODAY_COMMITS),
+        "inputs_sha256": {
+            n: hashlib.sha256((RESULTS / n).read_bytes()).hexdigest()[:16]
+            for n in INPUTS
+            if (RESULTS / n).exists()
+        },
+        "reference": {q: {"value": refs[q][0], "how": refs[q][1]} for q in QUANTITIES},
+        "reference_uncertainty": unc,
+        "fronts": {
+            p: [
+                {k: r.get(k, default if k == "wall_source" else None) for k in FRONT_KEYS}
+                for r in rs
+            ]
+            for p, rs in fronts.items()
+        },
+    }
+    FRONT.parent.mkdir(exist_ok=True)
+    FRONT.write_text(json.dumps(table, indent=1) + "\n")
+
+
+def main_today(write: bool) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -416,33 +434,34 @@ def main_today():
     refs = {q: _reference(conv, q) for q in QUANTITIES}
     ens = ensemble_configurations()
     rows = ens + single_configurations()
-    attach_errors(rows, refs, ens)
-    apply_front_timing(rows)
     unc = reference_uncertainty(ens, refs)
-    command = "python benchmarks/speed_accuracy.py"
-    front = write_front(rows, refs, unc, command)
+    attach_errors(rows, refs, unc)
+    apply_front_timing(rows)
+    fronts = cli_front(rows)
+    if write:
+        write_front(fronts, refs, unc)
     re02 = re02_points()
     out = {
-        "command": command,
+        "command": "python benchmarks/speed_accuracy.py" + (" --write-front" if write else ""),
         "commit": _commit(),
         "case": "validation: Re 5, Wi 1, beta 0.1, T 0..6, today's defaults",
         "reference": refs,
         "reference_uncertainty": unc,
         "configurations": rows,
-        "cli_front": [r["label"] for r in front],
+        "cli_fronts": {p: [r["label"] for r in rs] for p, rs in fronts.items()},
         "re0.2": re02,
     }
     fig, axes = plt.subplots(2, 2, figsize=(15, 11.5))
     fams = sorted({r["family"] for r in rows})
-    colours = dict(zip(fams, plt.rcParams["axes.prop_cycle"].by_key()["color"], strict=False))
     style = dict(zip(fams, "osd^v<>PX*hH8", strict=False))
+    colours = dict(zip(fams, plt.rcParams["axes.prop_cycle"].by_key()["color"], strict=False))
     for ax, q in zip(axes[0], QUANTITIES, strict=True):
         for fam in fams:
             sel = [r for r in rows if r["family"] == fam]
             ax.errorbar(
                 [r["wall_s"] for r in sel],
                 [100 * r[f"rel_err_{q}"] for r in sel],
-                yerr=[100 * r[f"rel_se2_{q}"] if r["n"] > 1 else 0 for r in sel],
+                yerr=[100 * (r[f"rel_ci95_{q}"] or 0.0) for r in sel],
                 fmt=style[fam],
                 color=colours[fam],
                 capsize=2,
@@ -450,48 +469,58 @@ def main_today():
             )
             for r in sel:
                 ax.annotate(r["label"], (r["wall_s"], 100 * r[f"rel_err_{q}"]), fontsize=6)
-        band = 100 * 2 * unc[f"rel_sd_{q}"]
+        band = 100 * unc["halfwidth"][q]
         span = ax.axhspan(
             -band,
             band,
             color="0.9",
-            label=f"±2 s.d. of a single run at Δx {unc['dx']:g}: the reference's own scatter",
+            label=f"±{band:.2g} %: 95 % of the reference's own single-run scatter "
+            f"(s.d. pooled over {', '.join(unc['from'])})",
         )
         ax.axhline(0, color="0.5", lw=0.6)
         ax.set(
             xscale="log",
             xlabel="wall time of a run [s] (2-core CPU)",
             ylabel=f"({q} − reference) / reference [%]",
-            title=f"validation case, {q}: mean ± 2 s.e. (reference {refs[q][0]:.4f}, {refs[q][1]})",
+            title=f"validation case, {q}: mean and 95 % CI (reference {refs[q][0]:.4f}, "
+            f"{refs[q][1]})",
         )
         ax.title.set_fontsize(8)
         ax.legend(handles=[span], fontsize=6, loc="lower right")
     ax = axes[1, 0]
     for fam in fams:
-        sel = [r for r in rows if r["family"] == fam]
+        sel = [r for r in rows if r["family"] == fam and r["single_run_error"] is not None]
+        if not sel:
+            continue
         ax.scatter(
             [r["wall_s"] for r in sel],
-            [100 * r["single_run_bound"] for r in sel],
+            [100 * r["single_run_error"] for r in sel],
             marker=style[fam],
             color=colours[fam],
         )
         for r in sel:
-            ax.annotate(r["label"], (r["wall_s"], 100 * r["single_run_bound"]), fontsize=6)
-    ax.plot(
-        [r["wall_s"] for r in front],
-        [100 * r["single_run_bound"] for r in front],
-        "k--",
-        lw=0.8,
-        label="Pareto front of `vesph run --accuracy` (auto Δt, cubic)",
+            ax.annotate(r["label"], (r["wall_s"], 100 * r["single_run_error"]), fontsize=6)
+    for (p, rs), ls in zip(fronts.items(), ("k--", "k:"), strict=False):
+        ax.plot(
+            [r["wall_s"] for r in rs],
+            [100 * r["single_run_error"] for r in rs],
+            ls,
+            lw=0.8,
+            label=f"front of `vesph run --accuracy`, {p}",
+        )
+    ax.axhline(
+        100 * max(unc["halfwidth"].values()),
+        color="0.5",
+        ls="-.",
+        lw=0.6,
+        label="the reference's own scatter (95 %): no configuration can be shown below it",
     )
-    floor = 100 * 2 * max(unc[f"rel_sd_{q}"] for q in QUANTITIES)
-    ax.axhline(floor, color="0.5", ls=":", label="2 s.d. of the reference (below: not resolved)")
     ax.set(
         xscale="log",
         yscale="log",
         xlabel="wall time of a run [s] (2-core CPU)",
-        ylabel="single-run error bound [%]: |mean − ref| + 2 s.d., max of d_max, d_min",
-        title="validation case: what one run can promise",
+        ylabel="single-run error [%] (95 %, max of d_max and d_min, reference scatter included)",
+        title="validation case: what one run can promise (ensembles only)",
     )
     ax.yaxis.set_major_formatter(matplotlib.ticker.ScalarFormatter())
     ax.yaxis.set_minor_formatter(matplotlib.ticker.ScalarFormatter())
@@ -522,25 +551,30 @@ def main_today():
     (RESULTS / "speed_accuracy.json").write_text(json.dumps(out, indent=1))
     for q in QUANTITIES:
         print(
-            f"{q}: reference {refs[q][0]:.4f} ({refs[q][1]}); its scatter (1 s.d. at Δx "
-            f"{unc['dx']:g}, n = {unc['n']}): {100 * unc[f'rel_sd_{q}']:.2f} %"
+            f"{q}: reference {refs[q][0]:.4f} ({refs[q][1]}); its single-run scatter: s.d. "
+            f"{100 * unc['sd'][q]:.2f} % (pooled over {', '.join(unc['from'])}), 95 % "
+            f"±{100 * unc['halfwidth'][q]:.2f} %"
         )
     print(
-        f"{'configuration':44s} {'n':>3s} {'wall s':>7s} {'d_max %':>16s} {'d_min %':>16s} "
-        f"{'1-run bound %':>13s} {'pair/dx':>7s}"
+        f"{'configuration':36s} {'n':>3s} {'steps':>6s} {'wall s':>7s} {'d_max % (95 % CI)':>17s} "
+        f"{'d_min % (95 % CI)':>17s} {'1-run err %':>11s} {'pair/dx':>7s}"
     )
     for r in sorted(rows, key=lambda r: r["wall_s"]):
         cells = [
-            f"{100 * r[f'rel_err_{q}']:+6.2f} ± {100 * r[f'rel_se2_{q}']:4.2f}"
-            if r["n"] > 1
-            else f"{100 * r[f'rel_err_{q}']:+6.2f}        "
+            f"{100 * r[f'rel_err_{q}']:+6.2f} ± {100 * r[f'rel_ci95_{q}']:4.2f}"
+            if r[f"rel_ci95_{q}"] is not None
+            else f"{100 * r[f'rel_err_{q}']:+6.2f}       "
             for q in QUANTITIES
         ]
+        e = "" if r["single_run_error"] is None else f"{100 * r['single_run_error']:.2f}"
         print(
-            f"{r['label']:44s} {r['n']:3d} {r['wall_s']:7.1f} {cells[0]:>16s} {cells[1]:>16s} "
-            f"{100 * r['single_run_bound']:13.2f} {r['min_pair_over_dx']:7.3f}"
+            f"{r['label']:36s} {r['n']:3d} {r['n_steps']:6d} {r['wall_s']:7.1f} {cells[0]:>17s} "
+            f"{cells[1]:>17s} {e:>11s} {r['min_pair_over_dx']:7.3f}"
         )
-    print("vesph run --accuracy front:", [r["label"] for r in front], "->", FRONT)
+    for p, rs in fronts.items():
+        print(f"vesph run --accuracy front, {p}:", [r["label"] for r in rs])
+    if write:
+        print("wrote", FRONT)
     print(f"Re = 0.2 h_max: reference {re02['reference'][0]:.4f} ({re02['reference'][1]})")
     for p in re02["points"]:
         print(f"   {p['label']:16s} {p['wall_s']:8.1f} s  {100 * p['rel_err_h_max']:+6.2f} %")
@@ -692,4 +726,13 @@ def main_legacy():
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--legacy", action="store_true", help="the chart of sessions 1–12's defaults")
-    (main_legacy if ap.parse_args().legacy else main_today)()
+    ap.add_argument(
+        "--write-front",
+        action="store_true",
+        help="also write vesph_jax/data/accuracy_front.json (what vesph run --accuracy reads)",
+    )
+    a = ap.parse_args()
+    if a.legacy:
+        main_legacy()
+    else:
+        main_today(a.write_front)

@@ -1,84 +1,174 @@
-"""`vesph run --accuracy`: the pick from the measured front, and its refusals.
+"""`vesph run --accuracy`: the statistics of the front, the pick, and its refusals.
 
-The selection is tested on a synthetic front (so the test does not restate the measured
-numbers); the committed front is checked for the properties a Pareto front has and for rows
-that `vesph run` accepts.
+The statistics are checked against textbook Student-t values, the pick and the Pareto rule on
+synthetic fronts (so the tests do not restate the measured numbers), the committed front for
+the properties its construction guarantees, and the command line at the level of
+`options_from_args` (no simulation runs).
 """
 
 from __future__ import annotations
 
+import math
+
+import h5py
 import pytest
 
-from vesph_jax import accuracy
-from vesph_jax.cli import build_parser, main, options_from_args
+from vesph_jax import accuracy, runfile
+from vesph_jax.cli import UsageError, _apply_config, build_parser, options_from_args
+from vesph_jax.drop_run import RunOptions
+
+
+def test_prediction_factor_against_t_tables():
+    # t_0.975 at 1, 5 and 23 degrees of freedom (any Student-t table): 12.706, 2.571, 2.069
+    assert accuracy.prediction_factor(2) == pytest.approx(12.706 * math.sqrt(1.5), rel=1e-4)
+    assert accuracy.prediction_factor(6) == pytest.approx(2.571 * math.sqrt(7 / 6), rel=1e-3)
+    assert accuracy.prediction_factor(24) == pytest.approx(2.069 * math.sqrt(25 / 24), rel=1e-3)
+    with pytest.raises(ValueError, match="n >= 2"):
+        accuracy.prediction_factor(1)
+
+
+def test_single_run_error_adds_the_bias_to_the_scatter_in_quadrature():
+    k = accuracy.prediction_factor(6)
+    e = accuracy.single_run_error(-0.01, 0.003, 6, 0.004)
+    assert e == pytest.approx(0.01 + math.sqrt((k * 0.003) ** 2 + 0.004**2))
+
+
+def _row(dx, p, wall, err, n=6):
+    return {"dx": dx, "precision": p, "wall_s": wall, "single_run_error": err, "n": n}
+
+
+def test_pareto_drops_dominated_rows_and_splits_by_precision():
+    rows = [
+        _row(8e-4, "float32", 10.0, 0.08),
+        _row(6e-4, "float32", 30.0, 0.09),  # slower and worse: dominated
+        _row(4e-4, "float32", 50.0, 0.03),
+        _row(4e-4, "float32", 50.0, 0.04),  # a tie in time, worse: dominated
+        _row(8e-4, "float64", 12.0, 0.07),
+        _row(4e-4, "float64", 45.0, 0.035),
+    ]
+    fronts = accuracy.build_front(rows)
+    assert [r["dx"] for r in fronts["float32"]] == [8e-4, 4e-4]
+    assert [r["single_run_error"] for r in fronts["float32"]] == [0.08, 0.03]
+    assert [r["dx"] for r in fronts["float64"]] == [8e-4, 4e-4]
+
 
 SYNTHETIC = {
-    "reference_uncertainty": {"rel_sd_d_max": 0.002, "rel_sd_d_min": 0.005},  # floor 0.01
-    "rows": [
-        {"dx": 1.6e-4, "precision": "float64", "n": 3, "wall_s": 1000.0, "single_run_bound": 0.012},
-        {"dx": 8e-4, "precision": "float32", "n": 6, "wall_s": 10.0, "single_run_bound": 0.08},
-        {"dx": 4e-4, "precision": "float64", "n": 24, "wall_s": 70.0, "single_run_bound": 0.025},
-    ],
+    "reference_uncertainty": {"halfwidth": {"d_max": 0.004, "d_min": 0.015}},
+    "fronts": {
+        "float32": [
+            _row(4e-4, "float32", 60.0, 0.03),
+            _row(8e-4, "float32", 15.0, 0.08),
+            _row(2.5e-4, "float32", 300.0, 0.025),
+        ],
+        "float64": [_row(8e-4, "float64", 17.0, 0.077)],
+    },
 }
 
 
 @pytest.mark.parametrize(
-    "tol,dx",
-    [(0.5, 8e-4), (0.08, 8e-4), (0.079, 4e-4), (0.025, 4e-4), (0.02, 1.6e-4), (0.012, 1.6e-4)],
+    "tol,precision,dx",
+    [
+        (0.5, "float32", 8e-4),
+        (0.08, "float32", 8e-4),
+        (0.079, "float32", 4e-4),
+        (0.03, "float32", 4e-4),
+        (0.029, "float32", 2.5e-4),
+        (0.08, "float64", 8e-4),
+    ],
 )
-def test_pick_is_the_cheapest_row_within_the_tolerance(tol, dx):
-    assert accuracy.pick(tol, SYNTHETIC)["dx"] == dx
+def test_pick_is_the_cheapest_row_of_the_precision_within_the_tolerance(tol, precision, dx):
+    assert accuracy.pick(tol, precision, SYNTHETIC)["dx"] == dx
 
 
 @pytest.mark.parametrize(
-    "tol,needle",
+    "tol,precision,needle",
     [
-        (0.011, "no measured configuration promises it"),
-        (0.005, "below what the reference resolves"),
-        (0.0, "in (0, 1)"),
-        (1.0, "in (0, 1)"),
-        (float("nan"), "finite"),
+        (0.02, "float32", "use --accuracy >= 0.025"),
+        (0.05, "float64", "use --accuracy >= 0.077"),
+        (0.05, "float16", "no measured front for --precision float16"),
+        (0.0, "float32", "in (0, 1)"),
+        (1.0, "float32", "in (0, 1)"),
+        (float("nan"), "float32", "finite"),
     ],
 )
-def test_pick_refuses(tol, needle):
+def test_pick_refuses(tol, precision, needle):
     with pytest.raises(ValueError, match="--accuracy") as e:
-        accuracy.pick(tol, SYNTHETIC)
+        accuracy.pick(tol, precision, SYNTHETIC)
     assert needle in str(e.value)
 
 
-def test_committed_front_is_a_pareto_front_of_valid_runs():
+def test_committed_front_has_the_properties_of_its_construction():
     front = accuracy.load_front()
-    rows = sorted(front["rows"], key=lambda r: r["wall_s"])
-    assert rows
-    bounds = [r["single_run_bound"] for r in rows]
-    # slower rows on a front are strictly more accurate
-    assert all(a > b for a, b in zip(bounds, bounds[1:], strict=False)), bounds
-    for r in rows:
-        # the bound is |bias| + 2 s.d. >= |bias| of each quantity
-        assert r["single_run_bound"] >= abs(r["rel_err_d_max"])
-        assert r["single_run_bound"] >= abs(r["rel_err_d_min"])
-        assert r["single_run_bound"] >= accuracy.floor(front)
-    # every row is a run `vesph run` accepts, and the loosest tolerance picks the fastest row
-    r = accuracy.pick(0.99, front)
-    assert r == rows[0]
-    args = build_parser().parse_args(["run", "--accuracy", "0.99", "--quiet"])
-    args.given_tokens = ["run", "--accuracy", "0.99", "--quiet"]
-    opts, _, _ = options_from_args(args)
-    assert (opts.dx, opts.precision) == (r["dx"], r["precision"])
+    half = front["reference_uncertainty"]["halfwidth"]
+    assert set(front["fronts"]) == {"float32", "float64"}
+    for p, rows in front["fronts"].items():
+        rows = sorted(rows, key=lambda r: r["wall_s"])
+        errs = [r["single_run_error"] for r in rows]
+        assert all(a > b for a, b in zip(errs, errs[1:], strict=False)), (p, errs)
+        for r in rows:
+            assert r["precision"] == p and r["n"] >= 2
+            for q in ("d_max", "d_min"):
+                # |bias| + hypot(k s, k_r s_r) >= both |bias| and k_r s_r
+                assert r[f"single_run_error_{q}"] >= abs(r[f"rel_err_{q}"])
+                assert r[f"single_run_error_{q}"] >= half[q] * (1 - 1e-12)
+            RunOptions(dx=r["dx"], precision=p).validate()
+
+
+def _options(argv, config=None):
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    args.cli_tokens = list(argv)
+    if config is not None:
+        args = _apply_config(parser, argv, config)
+    return options_from_args(args)
+
+
+def test_accuracy_sets_dx_for_the_runs_precision(tmp_path):
+    front = accuracy.load_front()
+    out = str(tmp_path / "x.h5")
+    for p in ("float32", "float64"):
+        fastest = min(front["fronts"][p], key=lambda r: r["wall_s"])
+        opts, _, _ = _options(["run", "--accuracy", "0.99", "--precision", p, "--out", out])
+        assert (opts.dx, opts.precision) == (fastest["dx"], p)
+    # choices that do not change the model are allowed
+    opts, _, _ = _options(["run", "--accuracy", "0.99", "--set", "save_every=0.05", "--out", out])
+    assert opts.save_every == 0.05
 
 
 @pytest.mark.parametrize(
     "extra,needle",
     [
         (["--dx", "4e-4"], "drop --dx"),
-        (["--precision=float64"], "drop --precision"),
+        (["--dx=4e-4"], "drop --dx"),
         (["--dt", "paper"], "--dt auto"),
-        (["--accuracy", "1e-4"], "below what the reference resolves"),
+        (["--no-shifting"], "shifting on"),
+        (["--set", "kernel=wendland_c2"], "kernel='wendland_c2'"),
+        (["--set", "v_bound_factor=1.5"], "v_bound_factor=1.5"),
+        (["--set", "c=25"], "c=25.0"),
+        (["--accuracy", "1e-4"], "use --accuracy >="),
     ],
 )
-def test_cli_accuracy_conflicts_refused(extra, needle, capsys):
-    code = main(["run", "--accuracy", "0.5", *extra, "--quiet"])
-    err = capsys.readouterr().err.strip()
-    assert code == 2
-    assert len(err.splitlines()) == 1, err
-    assert needle in err
+def test_accuracy_conflicts_refused(extra, needle, tmp_path):
+    with pytest.raises(UsageError) as e:
+        _options(["run", "--accuracy", "0.99", *extra, "--out", str(tmp_path / "x.h5")])
+    assert needle in str(e.value)
+
+
+def test_accuracy_with_run_files(tmp_path):
+    out = str(tmp_path / "x.h5")
+    fastest = min(accuracy.load_front()["fronts"]["float32"], key=lambda r: r["wall_s"])
+    # a run file's dx gives way to --accuracy on the command line
+    toml = tmp_path / "run.toml"
+    toml.write_text("dx = 2.5e-4\n")
+    opts, _, _ = _options(["run", "--config", str(toml), "--accuracy", "0.99", "--out", out], toml)
+    assert opts.dx == fastest["dx"]
+    # a file with both is refused
+    toml.write_text("dx = 2.5e-4\naccuracy = 0.99\n")
+    with pytest.raises(UsageError, match="both dx and accuracy"):
+        _options(["run", "--config", str(toml), "--out", out], toml)
+    # a run's stored configuration (every choice explicit, at the defaults) is accepted
+    h5 = tmp_path / "stored.h5"
+    with h5py.File(h5, "w") as f:
+        f.attrs["config_toml"] = runfile.to_text(*runfile.resolved(RunOptions(dx=2.5e-4)))
+    opts, _, _ = _options(["run", "--config", str(h5), "--accuracy", "0.99", "--out", out], h5)
+    assert opts.dx == fastest["dx"]

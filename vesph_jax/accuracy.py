@@ -1,18 +1,28 @@
 """`vesph run --accuracy`: the measured speed–accuracy front of the drop impact.
 
-The front is `data/accuracy_front.json`, written by `benchmarks/speed_accuracy.py` from measured
-runs of the validation case (Re = 5, Wi = 1, β = 0.1, T to 6, today's defaults, the automatic Δt,
-the cubic spline): for each particle spacing and precision measured, the **single-run error
-bound** |mean − reference| / reference + 2 s.d. / reference of d_max and d_min (the larger of the
-two), from ensembles of runs whose initial lattices differ by 1e-4 Δx, and the wall time of a run
-on the project's 2-core CPU. The reference is the finest run (Δx = 1e-4 m: the Δx ladder shows no
-observed order), itself one run, whose scatter is stated as `reference_uncertainty` (the s.d. of
-single runs at the finest Δx with an ensemble). A requested tolerance below twice that scatter
-cannot be told from chance and is refused, as is one that no measured configuration meets.
+The front (`data/accuracy_front.json`) is written by `benchmarks/speed_accuracy.py
+--write-front` from measured runs of the validation case (Re = 5, Wi = 1, β = 0.1, T to 6, the
+drop's defaults, the automatic Δt): per precision and particle spacing, an ensemble of runs whose
+initial lattices differ by 1e-4 Δx gives the mean and the single-run s.d. of d_max and d_min.
 
-Measured for the validation case only: for other Re, Wi, β the pick is a guide, not a
-measurement (at Re = 0.2 h_max moves by 6 % from Δx = 8e-4 to 4e-4 and by 1.3 % beyond,
-`benchmarks/results/speed_accuracy.json`, "re0.2").
+**What a row promises** (`single_run_error`, relative, the larger over d_max and d_min): an
+approximate 95 % range of one run's deviation from the reference,
+
+    e = |mean − ref| / ref + √((k_n s)² + (k_r s_r)²) / ref,
+
+with s the configuration's single-run s.d. over n runs and k_n = t₀.₉₇₅,ₙ₋₁ √(1 + 1/n) its
+prediction-interval factor (normal approximation, Student t), and s_r, k_r the same for the
+reference: the reference is one run (the finest of the Δx ladder, 1e-4 m; the ladder shows no
+observed order, so no Richardson estimate), so it carries a single run's scatter, taken as the
+s.d. pooled over the ensembles at the finer spacings (2.5e-4 and 1.6e-4 m) with k_r = t₀.₉₇₅ at
+their pooled degrees of freedom. The reference's own discretisation error is not in e: the
+ladder does not converge monotonically, so it is unknown (its finest step moved d_max by 0.6 %).
+
+The pick is the cheapest row of the run's precision whose e is ≤ the tolerance. A tolerance
+below every measured e is refused with the attainable value; below k_r s_r the reference itself
+cannot tell configurations apart. Measured for the validation case with the defaults only: with
+other Re, Wi, β or T_end the pick is a guide, not a measurement, and changed scene or solver
+choices are refused (`cli`).
 """
 
 from __future__ import annotations
@@ -21,64 +31,108 @@ import json
 import math
 from importlib import resources
 
+QUANTITIES = ("d_max", "d_min")
+
+
+class FrontError(ValueError):
+    """The front file is missing or malformed."""
+
+
+def t_quantile(df: int, p: float = 0.975) -> float:
+    """Student-t quantile (scipy)."""
+    from scipy.stats import t
+
+    return float(t.ppf(p, df))
+
+
+def prediction_factor(n: int) -> float:
+    """k_n = t₀.₉₇₅,ₙ₋₁ √(1 + 1/n): a 95 % prediction interval of one more run is mean ± k_n s
+    for a normal sample of n runs with s.d. s."""
+    if n < 2:
+        raise ValueError(f"a prediction interval needs n >= 2 runs, got {n}")
+    return t_quantile(n - 1) * math.sqrt(1.0 + 1.0 / n)
+
+
+def single_run_error(bias: float, sd: float, n: int, ref_halfwidth: float) -> float:
+    """|bias| + √((k_n sd)² + ref_halfwidth²), all relative to the reference (module docstring)."""
+    return abs(bias) + math.hypot(prediction_factor(n) * sd, ref_halfwidth)
+
+
+def pareto(rows: list[dict], key: str = "single_run_error") -> list[dict]:
+    """Rows no other row beats in both wall time and `key` (ties in wall time: the smaller key)."""
+    front, best = [], math.inf
+    for r in sorted(rows, key=lambda r: (r["wall_s"], r[key])):
+        if r[key] < best:
+            front.append(r)
+            best = r[key]
+    return front
+
+
+def build_front(rows: list[dict]) -> dict[str, list[dict]]:
+    """Per precision, the Pareto front of `single_run_error` against `wall_s`."""
+    return {
+        p: pareto([r for r in rows if r["precision"] == p])
+        for p in sorted({r["precision"] for r in rows})
+    }
+
 
 def load_front() -> dict:
-    """The front table (`data/accuracy_front.json`): reference, its uncertainty, rows by wall time."""
-    text = resources.files("vesph_jax").joinpath("data/accuracy_front.json").read_text()
-    return json.loads(text)
+    """The front table (`data/accuracy_front.json`)."""
+    try:
+        text = resources.files("vesph_jax").joinpath("data/accuracy_front.json").read_text()
+        front = json.loads(text)
+        _ = front["fronts"], front["reference_uncertainty"]["halfwidth"]
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise FrontError(
+            f"--accuracy: the measured front vesph_jax/data/accuracy_front.json is missing or "
+            f"malformed ({e!r}); reinstall the package or run "
+            "`python benchmarks/speed_accuracy.py --write-front`"
+        ) from None
+    return front
 
 
-def floor(front: dict) -> float:
-    """The smallest tolerance the reference can resolve: 2 × its relative single-run s.d. (the
-    larger of d_max and d_min)."""
-    unc = front["reference_uncertainty"]
-    return 2.0 * max(unc["rel_sd_d_max"], unc["rel_sd_d_min"])
-
-
-def pick(tolerance: float, front: dict | None = None) -> dict:
-    """The cheapest measured configuration whose single-run error bound is ≤ `tolerance`.
+def pick(tolerance: float, precision: str, front: dict | None = None) -> dict:
+    """The cheapest measured row of `precision` whose `single_run_error` is ≤ `tolerance`.
 
     Args:
-        tolerance: relative error of d_max and d_min of one run, e.g. 0.03 for 3 %; in (0, 1).
+        tolerance: relative error of one run's d_max and d_min, e.g. 0.05 for 5 %; in (0, 1).
+        precision: "float32" or "float64" (the run's).
         front: the table (default: `load_front()`).
 
     Returns:
-        The row: `dx` [m], `precision`, `single_run_bound`, `wall_s`, `n` (runs measured), ...
+        The row: `dx` [m], `precision`, `single_run_error`, `wall_s`, `n` (runs measured), ...
 
     Raises:
-        ValueError: naming `--accuracy` and the attainable range, for a tolerance outside (0, 1),
-            below the reference's resolution, or below every measured bound.
+        ValueError: naming `--accuracy` and the attainable value, for a tolerance outside
+            (0, 1) or below every measured row of that precision.
     """
     if not (isinstance(tolerance, (int, float)) and math.isfinite(tolerance)):
         raise ValueError(f"--accuracy must be a finite number in (0, 1), got {tolerance!r}")
     if not 0.0 < tolerance < 1.0:
         raise ValueError(
-            f"--accuracy is a relative error in (0, 1) (e.g. 0.03 for 3 %), got {tolerance!r}"
+            f"--accuracy is a relative error in (0, 1) (e.g. 0.05 for 5 %), got {tolerance!r}"
         )
     front = load_front() if front is None else front
-    rows = sorted(front["rows"], key=lambda r: r["wall_s"])
-    best = min(r["single_run_bound"] for r in rows)
-    lo = floor(front)
-    if tolerance < lo:
-        raise ValueError(
-            f"--accuracy {tolerance:g} is below what the reference resolves: the converged "
-            f"d_max and d_min of the validation case are known to ±{lo:.3g} only (2 s.d. of a "
-            f"single run at the finest measured ensemble); the measured front reaches "
-            f"{best:.3g}: use --accuracy >= {best:.3g}"
-        )
+    rows = sorted(front["fronts"].get(precision, []), key=lambda r: r["wall_s"])
+    if not rows:
+        raise ValueError(f"--accuracy: no measured front for --precision {precision}")
+    best = min(rows, key=lambda r: r["single_run_error"])
     for r in rows:
-        if r["single_run_bound"] <= tolerance:
+        if r["single_run_error"] <= tolerance:
             return r
+    ref = max(front["reference_uncertainty"]["halfwidth"].values())
     raise ValueError(
-        f"--accuracy {tolerance:g}: no measured configuration promises it; the measured front "
-        f"reaches {best:.3g}: use --accuracy >= {best:.3g}"
+        f"--accuracy {tolerance:g}: no measured {precision} configuration is known to be "
+        f"within it; the best is {best['single_run_error']:.3g} (dx = {best['dx']:g} m): use "
+        f"--accuracy >= {best['single_run_error']:.3g} (the reference itself is known to "
+        f"+-{ref:.2g} only)"
     )
 
 
 def describe(row: dict) -> str:
     """One line for the user: what `pick` chose and what was measured for it."""
     return (
-        f"dx = {row['dx']:g} m, {row['precision']} (validation case, {row['n']} runs measured: "
-        f"single-run error bound {100 * row['single_run_bound']:.2g} %, about "
-        f"{row['wall_s']:.0f} s a run on a 2-core CPU)"
+        f"dx = {row['dx']:g} m ({row['precision']}; validation case, {row['n']} runs measured: "
+        f"one run within {100 * row['single_run_error']:.3g} % of the reference in d_max and "
+        f"d_min (95 %), about {row['wall_s']:.0f} s on a 2-core CPU)"
     )

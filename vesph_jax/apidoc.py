@@ -31,6 +31,7 @@ MODULES = (
     "vesph_jax.analytic",
     "vesph_jax.io",
     "vesph_jax.runfile",
+    "vesph_jax.accuracy",
     "vesph_jax.paraview",
     "vesph_jax.plotting",
     "vesph_jax.cli",

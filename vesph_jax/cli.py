@@ -3,6 +3,7 @@
     vesph run [--re 5] [--wi 1] [--beta 0.1] [--dx 4e-4] [--t-end 6] [--dt auto|paper|SECONDS]
               [--precision float32|float64] [--shifting|--no-shifting] [--out PATH] [--png PATH]
               [--set KEY=VALUE ...] [--config FILE.toml|RUN.h5] [--resume RUN.h5] [--quiet]
+              [--accuracy TOL]
     vesph sweep (the same flags; --re, --wi, --beta take comma-separated lists)
     vesph plot RUN.h5 | vesph shapes RUN.h5 [RUN2.h5 ...] | vesph animate RUN.h5
 
@@ -193,9 +194,10 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         default=None,
         metavar="TOL",
-        help="pick --dx and --precision for a relative error TOL of one run's d_max and d_min "
-        "(e.g. 0.03), from the measured speed-accuracy front of the validation case "
-        "(benchmarks/results/speed_accuracy.png); not with --dx, --precision or --dt",
+        help="pick --dx for a relative error TOL of one run's d_max and d_min (e.g. 0.05; "
+        "95 %%), from the measured speed-accuracy front of the validation case at the run's "
+        "--precision (vesph_jax/data/accuracy_front.json); not with --dx, needs --dt auto and "
+        "the drop's default choices",
     )
     sw = subs.add_parser(
         "sweep",
@@ -437,25 +439,56 @@ def _given(tokens: list[str], flag: str) -> bool:
     return any(t == flag or t.startswith(flag + "=") for t in tokens)
 
 
-def _apply_accuracy(args) -> None:
-    """`--accuracy TOL`: set args.dx and args.precision from the measured front (`accuracy`)."""
-    from . import accuracy
+#: run keys of `--set` that do not change the model (the rest must stay at the drop's defaults
+#: for `--accuracy`)
+_ACCURACY_FREE = {"save_every", "chunk_steps"}
 
-    tokens = getattr(args, "given_tokens", [])
-    for flag in ("--dx", "--precision"):
-        if _given(tokens, flag):
-            raise UsageError(f"--accuracy picks --dx and --precision: drop {flag} or --accuracy")
-    if args.dt != "auto":
+
+def _apply_accuracy(args, opts) -> None:
+    """`--accuracy TOL`: set `opts.dx` from the measured front of `opts.precision` (`accuracy`).
+
+    Refused with `--dx` on the command line, with `--dt` other than auto, with shifting off and
+    with scene, solver or run choices other than the drop's defaults (the front was measured
+    with them). A --config file's dx gives way to `--accuracy` on the command line."""
+    from . import accuracy, runfile
+    from .drop_run import RunOptions
+
+    cmd = getattr(args, "cli_tokens", [])
+    file = getattr(args, "file_tokens", [])
+    if _given(cmd, "--dx"):
+        raise UsageError("--accuracy picks --dx: drop --dx or --accuracy")
+    if _given(file, "--dx") and not _given(cmd, "--accuracy"):
+        raise UsageError("--config: the file sets both dx and accuracy; drop one of them")
+    if opts.dt != "auto":
+        raise UsageError(f"--accuracy was measured with --dt auto, got --dt {opts.dt!r}")
+    if not opts.shifting:
+        raise UsageError("--accuracy was measured with shifting on: drop --no-shifting")
+    plain = RunOptions(
+        re=opts.re, wi=opts.wi, beta=opts.beta, dx=opts.dx, t_end=opts.t_end,
+        precision=opts.precision,
+    )  # fmt: skip
+    mine, ref = runfile.resolved(opts)[1], runfile.resolved(plain)[1]
+    changed = sorted(k for k in mine if k not in _ACCURACY_FREE and mine[k] != ref[k])
+    if changed:
         raise UsageError(
-            f"--accuracy was measured with --dt auto (the front's runs), got --dt {args.dt!r}"
+            "--accuracy was measured with the drop's defaults; these choices differ: "
+            + ", ".join(f"{k}={mine[k]!r} (default {ref[k]!r})" for k in changed)
         )
     try:
-        row = accuracy.pick(args.accuracy)
+        row = accuracy.pick(args.accuracy, opts.precision)
     except ValueError as e:
         raise UsageError(str(e)) from None
-    args.dx, args.precision = row["dx"], row["precision"]
+    opts.dx = row["dx"]
     if not args.quiet:
         print(f"vesph: --accuracy {args.accuracy:g}: {accuracy.describe(row)}", file=sys.stderr)
+        case = RunOptions()
+        if (opts.re, opts.wi, opts.beta, opts.t_end) != (case.re, case.wi, case.beta, case.t_end):
+            print(
+                f"vesph: note: the front was measured for Re = {case.re:g}, Wi = {case.wi:g}, "
+                f"beta = {case.beta:g}, T_end = {case.t_end:g}; for this run it is a guide, "
+                "not a measurement",
+                file=sys.stderr,
+            )
 
 
 def options_from_args(args):
@@ -476,8 +509,6 @@ def options_from_args(args):
     scene, solver, run = parse_settings(args.settings)
     from .drop_run import RunOptions
 
-    if getattr(args, "accuracy", None) is not None:
-        _apply_accuracy(args)
     opts = RunOptions(
         re=args.re,
         wi=args.wi,
@@ -503,6 +534,9 @@ def options_from_args(args):
             raise UsageError("--png and --out name the same file")
     try:
         opts.validate()
+        if getattr(args, "accuracy", None) is not None:
+            _apply_accuracy(args, opts)  # checks the choices it was measured with, sets dx
+            opts.validate()
     except ValueError as e:
         raise UsageError(str(e)) from None
     return opts, out, png
@@ -683,7 +717,7 @@ def _apply_config(parser, argv: list[str], path: str, sub=None):
         raise UsageError(f"--config: {e}") from None
     tokens = [argv[0], *_flag_tokens(sub, flags), *argv[1:]]
     args = parser.parse_args(tokens)
-    args.given_tokens = tokens
+    args.cli_tokens, args.file_tokens = list(argv), _flag_tokens(sub, flags)
     args.settings = [f"{k}={v}" for k, v in settings.items()] + list(args.settings)
     return args
 
@@ -1097,7 +1131,7 @@ def main(argv: list[str] | None = None) -> int:
             parser.print_help(sys.stderr)
             return EXIT_USAGE
         if args.command == "run":
-            args.given_tokens = argv
+            args.cli_tokens = list(argv)
             if args.config is not None:
                 args = _apply_config(parser, argv, args.config)
             return cmd_run(args, argv)
