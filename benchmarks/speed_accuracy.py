@@ -40,7 +40,8 @@ those runs shared the 2-core CPU with one other run: up to ~2× the time alone).
 over the automatic-Δt cubic ensembles (what `vesph run --accuracy` can select with `--dx`) to
 `vesph_jax/data/accuracy_front.json`, with its provenance. The Re = 0.2 bounce gets the same chart
 for h_max (its ladder and its ensembles at 8e-4 and 4e-4; reference by the same rule; those runs
-predate session 13's bound 4, which does not change their Δt: the viscous limit sets it).
+predate session 13's bound 4, which does not change their Δt from 4e-4 down, where the viscous
+limit sets it; at 8e-4 today's Δt is 5 % smaller).
 
 Writes ``benchmarks/results/speed_accuracy.json`` and ``.png`` (``--legacy``:
 ``speed_accuracy_s12.json`` / ``.png``, the chart of sessions 1–12's model, with the Adami wall
@@ -518,7 +519,7 @@ def main_today(write: bool) -> None:
     ax.set(
         xscale="log",
         yscale="log",
-        xlabel="wall time of a run [s] (2-core CPU)",
+        xlabel="wall time of a run [s] (2-core CPU; front rows alone, the others beside another run)",
         ylabel="single-run error [%] (95 %, max of d_max and d_min, reference scatter included)",
         title="validation case: what one run can promise (ensembles only)",
     )

@@ -8,13 +8,17 @@ the properties its construction guarantees, and the command line at the level of
 
 from __future__ import annotations
 
+import hashlib
 import math
+import pathlib
+import subprocess
+import sys
 
 import h5py
 import pytest
 
 from vesph_jax import accuracy, runfile
-from vesph_jax.cli import UsageError, _apply_config, build_parser, options_from_args
+from vesph_jax.cli import UsageError, _apply_config, build_parser, main, options_from_args
 from vesph_jax.drop_run import RunOptions
 
 
@@ -28,9 +32,9 @@ def test_prediction_factor_against_t_tables():
 
 
 def test_single_run_error_adds_the_bias_to_the_scatter_in_quadrature():
-    k = accuracy.prediction_factor(6)
+    k = 2.5706 * math.sqrt(7 / 6)  # t_0.975 at 5 degrees of freedom (t tables)
     e = accuracy.single_run_error(-0.01, 0.003, 6, 0.004)
-    assert e == pytest.approx(0.01 + math.sqrt((k * 0.003) ** 2 + 0.004**2))
+    assert e == pytest.approx(0.01 + math.sqrt((k * 0.003) ** 2 + 0.004**2), rel=1e-4)
 
 
 def _row(dx, p, wall, err, n=6):
@@ -114,6 +118,17 @@ def test_committed_front_has_the_properties_of_its_construction():
             RunOptions(dx=r["dx"], precision=p).validate()
 
 
+def test_committed_front_is_that_of_the_committed_measurements():
+    # `speed_accuracy.py --write-front` hashes its inputs: a results file changed since means
+    # the front is stale (rerun it)
+    results = pathlib.Path(__file__).resolve().parents[1] / "benchmarks" / "results"
+    front = accuracy.load_front()
+    assert front["inputs_sha256"], "the front records no inputs"
+    for name, digest in front["inputs_sha256"].items():
+        now = hashlib.sha256((results / name).read_bytes()).hexdigest()[:16]
+        assert now == digest, f"{name} changed since the front was written"
+
+
 def _options(argv, config=None):
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -130,9 +145,9 @@ def test_accuracy_sets_dx_for_the_runs_precision(tmp_path):
         fastest = min(front["fronts"][p], key=lambda r: r["wall_s"])
         opts, _, _ = _options(["run", "--accuracy", "0.99", "--precision", p, "--out", out])
         assert (opts.dx, opts.precision) == (fastest["dx"], p)
-    # choices that do not change the model are allowed
-    opts, _, _ = _options(["run", "--accuracy", "0.99", "--set", "save_every=0.05", "--out", out])
-    assert opts.save_every == 0.05
+    # choices that change neither the model nor the diagnostics are allowed
+    opts, _, _ = _options(["run", "--accuracy", "0.99", "--set", "chunk_steps=500", "--out", out])
+    assert opts.chunk_steps == 500
 
 
 @pytest.mark.parametrize(
@@ -142,6 +157,7 @@ def test_accuracy_sets_dx_for_the_runs_precision(tmp_path):
         (["--dx=4e-4"], "drop --dx"),
         (["--dt", "paper"], "--dt auto"),
         (["--no-shifting"], "shifting on"),
+        (["--set", "save_every=0.05"], "save_every=0.05"),
         (["--set", "kernel=wendland_c2"], "kernel='wendland_c2'"),
         (["--set", "v_bound_factor=1.5"], "v_bound_factor=1.5"),
         (["--set", "c=25"], "c=25.0"),
@@ -172,3 +188,22 @@ def test_accuracy_with_run_files(tmp_path):
         f.attrs["config_toml"] = runfile.to_text(*runfile.resolved(RunOptions(dx=2.5e-4)))
     opts, _, _ = _options(["run", "--config", str(h5), "--accuracy", "0.99", "--out", out], h5)
     assert opts.dx == fastest["dx"]
+
+
+def test_accuracy_conflict_through_main_one_line_exit_2(tmp_path, capsys):
+    code = main(["run", "--dx", "4e-4", "--accuracy", "0.99", "--out", str(tmp_path / "x.h5")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and "drop --dx" in err, err
+    code = main(["run", "--resume", str(tmp_path / "x.h5"), "--accuracy", "0.99"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "--accuracy cannot go with --resume" in err, err
+
+
+def test_refused_accuracy_does_not_import_jax():
+    code = (
+        "import sys; from vesph_jax.cli import main; "
+        "rc = main(['run', '--accuracy', '1e-4', '--quiet']); assert rc == 2; "
+        "assert 'jax' not in sys.modules, 'jax imported'"
+    )
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr

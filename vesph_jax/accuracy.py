@@ -17,6 +17,12 @@ observed order, so no Richardson estimate), so it carries a single run's scatter
 s.d. pooled over the ensembles at the finer spacings (2.5e-4 and 1.6e-4 m) with k_r = t₀.₉₇₅ at
 their pooled degrees of freedom. The reference's own discretisation error is not in e: the
 ladder does not converge monotonically, so it is unknown (its finest step moved d_max by 0.6 %).
+"Within e of the reference" thus means: of the result one run at Δx = 1e-4 would give. e is the
+larger of two separate 95 % ranges, so both quantities hold at once with at least 90 %. The
+reference's scatter is a rough estimate: it rests on six runs, the exact-lattice run at 1.6e-4
+lies 3.8 of those s.d. from its ensemble's mean in d_max, and the single-run s.d. at 4e-4 is
+1.5–2 times the pooled one; and the 4e-4 float32 d_min sample is bimodal (ten runs 0.35–1.2 %
+below the reference, two 1.4 % above), which the normal approximation does not describe.
 
 The pick is the cheapest row of the run's precision whose e is ≤ the tolerance. A tolerance
 below every measured e is refused with the attainable value; below k_r s_r the reference itself
@@ -81,8 +87,11 @@ def load_front() -> dict:
     try:
         text = resources.files("vesph_jax").joinpath("data/accuracy_front.json").read_text()
         front = json.loads(text)
-        _ = front["fronts"], front["reference_uncertainty"]["halfwidth"]
-    except (OSError, ValueError, KeyError, TypeError) as e:
+        _ = front["reference_uncertainty"]["halfwidth"]
+        for rows in front["fronts"].values():
+            for r in rows:
+                _ = float(r["dx"]), float(r["wall_s"]), float(r["single_run_error"]), int(r["n"])
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as e:
         raise FrontError(
             f"--accuracy: the measured front vesph_jax/data/accuracy_front.json is missing or "
             f"malformed ({e!r}); reinstall the package or run "
@@ -132,7 +141,8 @@ def pick(tolerance: float, precision: str, front: dict | None = None) -> dict:
 def describe(row: dict) -> str:
     """One line for the user: what `pick` chose and what was measured for it."""
     return (
-        f"dx = {row['dx']:g} m ({row['precision']}; validation case, {row['n']} runs measured: "
-        f"one run within {100 * row['single_run_error']:.3g} % of the reference in d_max and "
-        f"d_min (95 %), about {row['wall_s']:.0f} s on a 2-core CPU)"
+        f"dx = {row['dx']:g} m ({row['precision']}; measured for the validation case over "
+        f"{row['n']} runs: one run's d_max and d_min each within "
+        f"{100 * row['single_run_error']:.3g} % of the Δx = 1e-4 result (95 %), about "
+        f"{row['wall_s']:.0f} s end to end without the PNG on a 2-core CPU)"
     )

@@ -439,9 +439,10 @@ def _given(tokens: list[str], flag: str) -> bool:
     return any(t == flag or t.startswith(flag + "=") for t in tokens)
 
 
-#: run keys of `--set` that do not change the model (the rest must stay at the drop's defaults
-#: for `--accuracy`)
-_ACCURACY_FREE = {"save_every", "chunk_steps"}
+#: run keys of `--set` that change neither the model nor the diagnostics (the rest must stay at
+#: the drop's defaults for `--accuracy`; `save_every` sets the grid d_max and d_min are read on
+#: and rounds Δt to it)
+_ACCURACY_FREE = {"chunk_steps"}
 
 
 def _apply_accuracy(args, opts) -> None:
@@ -455,14 +456,15 @@ def _apply_accuracy(args, opts) -> None:
 
     cmd = getattr(args, "cli_tokens", [])
     file = getattr(args, "file_tokens", [])
+    where = "" if _given(cmd, "--accuracy") else " (accuracy from --config)"
     if _given(cmd, "--dx"):
-        raise UsageError("--accuracy picks --dx: drop --dx or --accuracy")
+        raise UsageError(f"--accuracy picks --dx: drop --dx or --accuracy{where}")
     if _given(file, "--dx") and not _given(cmd, "--accuracy"):
         raise UsageError("--config: the file sets both dx and accuracy; drop one of them")
     if opts.dt != "auto":
-        raise UsageError(f"--accuracy was measured with --dt auto, got --dt {opts.dt!r}")
+        raise UsageError(f"--accuracy was measured with --dt auto, got dt {opts.dt!r}{where}")
     if not opts.shifting:
-        raise UsageError("--accuracy was measured with shifting on: drop --no-shifting")
+        raise UsageError(f"--accuracy was measured with shifting on, got shifting off{where}")
     plain = RunOptions(
         re=opts.re, wi=opts.wi, beta=opts.beta, dx=opts.dx, t_end=opts.t_end,
         precision=opts.precision,
@@ -479,16 +481,16 @@ def _apply_accuracy(args, opts) -> None:
     except ValueError as e:
         raise UsageError(str(e)) from None
     opts.dx = row["dx"]
-    if not args.quiet:
-        print(f"vesph: --accuracy {args.accuracy:g}: {accuracy.describe(row)}", file=sys.stderr)
-        case = RunOptions()
-        if (opts.re, opts.wi, opts.beta, opts.t_end) != (case.re, case.wi, case.beta, case.t_end):
-            print(
-                f"vesph: note: the front was measured for Re = {case.re:g}, Wi = {case.wi:g}, "
-                f"beta = {case.beta:g}, T_end = {case.t_end:g}; for this run it is a guide, "
-                "not a measurement",
-                file=sys.stderr,
-            )
+    # printed with --quiet too: what was picked, and when it is not a measurement
+    print(f"vesph: --accuracy {args.accuracy:g}: {accuracy.describe(row)}", file=sys.stderr)
+    case = RunOptions()
+    if (opts.re, opts.wi, opts.beta, opts.t_end) != (case.re, case.wi, case.beta, case.t_end):
+        print(
+            f"vesph: note: the front was measured for Re = {case.re:g}, Wi = {case.wi:g}, "
+            f"beta = {case.beta:g}, T_end = {case.t_end:g}; for this run it is a guide, "
+            "not a measurement",
+            file=sys.stderr,
+        )
 
 
 def options_from_args(args):
@@ -533,10 +535,10 @@ def options_from_args(args):
         if os.path.abspath(png) == os.path.abspath(out):
             raise UsageError("--png and --out name the same file")
     try:
-        opts.validate()
         if getattr(args, "accuracy", None) is not None:
-            _apply_accuracy(args, opts)  # checks the choices it was measured with, sets dx
-            opts.validate()
+            # checks the choices it was measured with and sets dx (a run file's dx gives way)
+            _apply_accuracy(args, opts)
+        opts.validate()
     except ValueError as e:
         raise UsageError(str(e)) from None
     return opts, out, png
