@@ -207,3 +207,26 @@ def test_refused_accuracy_does_not_import_jax():
     )
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stderr
+
+
+def test_the_pick_is_recorded_in_the_run_file(tmp_path, monkeypatch, capsys):
+    # a synthetic front at the tiny resolution of the file-format tests, so the run is short
+    front = {
+        "commit": "test",
+        "date": "2026-12-20",
+        "reference_uncertainty": {"halfwidth": {"d_max": 0.004, "d_min": 0.015}},
+        "fronts": {"float32": [_row(1e-3, "float32", 5.0, 0.5)]},
+    }
+    monkeypatch.setattr(accuracy, "load_front", lambda: front)
+    out = tmp_path / "acc.h5"
+    argv = ["run", "--accuracy", "0.9", "--t-end", "0.1", "--quiet", "--no-png", "--out", str(out)]
+    assert main(argv) == 0
+    err = capsys.readouterr().err
+    assert "dx = 0.001 m" in err and "a guide, not a measurement" in err  # T_end 0.1, not 6
+    from vesph_jax.io import read_run
+
+    attrs = read_run(out, particles=False)["attrs"]
+    assert attrs["dx"] == 1e-3
+    assert attrs["accuracy_pick"]["tolerance"] == 0.9
+    assert attrs["accuracy_pick"]["row"]["dx"] == 1e-3
+    assert attrs["accuracy_pick"]["front_commit"] == "test"

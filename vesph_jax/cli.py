@@ -477,10 +477,18 @@ def _apply_accuracy(args, opts) -> None:
             + ", ".join(f"{k}={mine[k]!r} (default {ref[k]!r})" for k in changed)
         )
     try:
-        row = accuracy.pick(args.accuracy, opts.precision)
+        front = accuracy.load_front()
+        row = accuracy.pick(args.accuracy, opts.precision, front)
     except ValueError as e:
         raise UsageError(str(e)) from None
     opts.dx = row["dx"]
+    # recorded in the run's HDF5 file (root attribute `accuracy_pick`)
+    args.accuracy_pick = {
+        "tolerance": args.accuracy,
+        "row": row,
+        "front_commit": front.get("commit"),
+        "front_date": front.get("date"),
+    }
     # printed with --quiet too: what was picked, and when it is not a measurement
     print(f"vesph: --accuracy {args.accuracy:g}: {accuracy.describe(row)}", file=sys.stderr)
     case = RunOptions()
@@ -831,7 +839,8 @@ def _finish_run(res, args, argv, out, png, partial: str | None = None) -> int:
     from .io import write_run
 
     try:
-        write_run(out, res, ["vesph", *argv])
+        pick = getattr(args, "accuracy_pick", None)
+        write_run(out, res, ["vesph", *argv], extra_attrs={"accuracy_pick": pick} if pick else None)
     except OSError as e:
         print(f"vesph: error: could not write {out!r}: {e}", file=sys.stderr)
         return EXIT_FAILED

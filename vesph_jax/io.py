@@ -173,7 +173,7 @@ def _common_attrs(f, fmt: str, command_line: list[str]) -> _Attrs:
     return a
 
 
-def _write(f, result, command_line: list[str]) -> None:
+def _write(f, result, command_line: list[str], extra_attrs: dict) -> None:
 
     scene = result.scene
     opts = result.options
@@ -270,6 +270,8 @@ def _write(f, result, command_line: list[str]) -> None:
     a["versions"] = versions()
     cfg = result.solver_config
     a["solver_config"] = dataclasses.asdict(cfg) if dataclasses.is_dataclass(cfg) else repr(cfg)
+    for k, v in extra_attrs.items():
+        a[k] = v
     a.finish()
 
 
@@ -296,17 +298,26 @@ def _write_atomic(path: str, fill) -> None:
         raise
 
 
-def write_run(path, result, command_line: list[str] | None = None, *, xdmf: bool = True) -> str:
+def write_run(
+    path,
+    result,
+    command_line: list[str] | None = None,
+    *,
+    xdmf: bool = True,
+    extra_attrs: dict | None = None,
+) -> str:
     """Write `result` (a `drop_run.DropResult`) to the HDF5 file `path`; returns the path.
 
     The file appears atomically: it is written to a temporary file in the same directory and
     renamed over `path` only when complete. With `xdmf`, the ParaView description `path` with
-    suffix `.xdmf` is written next to it (`paraview.write_xdmf`).
+    suffix `.xdmf` is written next to it (`paraview.write_xdmf`). `extra_attrs` are added to the
+    root attributes (dicts and lists JSON-encoded), e.g. `accuracy_pick` of `vesph run
+    --accuracy`.
     """
     path = os.fspath(path)
     if command_line is None:
         command_line = list(sys.argv)
-    _write_atomic(path, lambda f: _write(f, result, command_line))
+    _write_atomic(path, lambda f: _write(f, result, command_line, extra_attrs or {}))
     if xdmf:
         from .paraview import write_xdmf
 
