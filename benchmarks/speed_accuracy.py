@@ -394,7 +394,7 @@ def _commit() -> str:
         return ""
 
 
-def write_front(fronts, refs, unc) -> None:
+def write_front(fronts, refs, unc, commit: str) -> None:
     default = "ensemble runs: median rollout + largest compile (often beside another run)"
     table = {
         "what": "per precision, the Pareto front of the single-run error (an approximate 95 % "
@@ -402,7 +402,7 @@ def write_front(fronts, refs, unc) -> None:
         "d_min; vesph_jax/accuracy.py) against wall time, for the validation case (Re = 5, "
         "Wi = 1, beta = 0.1, T to 6, the drop's defaults, the automatic time step)",
         "command": "python benchmarks/speed_accuracy.py --write-front",
-        "commit": _commit(),
+        "commit": commit,
         "date": datetime.date.today().isoformat(),
         "record_commits": list(TODAY_COMMITS),
         "inputs_sha256": {
@@ -439,12 +439,13 @@ def main_today(write: bool) -> None:
     attach_errors(rows, refs, unc)
     apply_front_timing(rows)
     fronts = cli_front(rows)
+    commit = _commit()  # before anything is written (a written file makes the tree dirty)
     if write:
-        write_front(fronts, refs, unc)
+        write_front(fronts, refs, unc, commit)
     re02 = re02_points()
     out = {
         "command": "python benchmarks/speed_accuracy.py" + (" --write-front" if write else ""),
-        "commit": _commit(),
+        "commit": commit,
         "case": "validation: Re 5, Wi 1, beta 0.1, T 0..6, today's defaults",
         "reference": refs,
         "reference_uncertainty": unc,

@@ -2,8 +2,9 @@
 
 The statistics are checked against textbook Student-t values, the pick and the Pareto rule on
 synthetic fronts (so the tests do not restate the measured numbers), the committed front for
-the properties its construction guarantees, and the command line at the level of
-`options_from_args` (no simulation runs).
+the properties its construction guarantees and against its inputs' hashes, and the command line
+at the level of `options_from_args` and `main()`; one short run (a synthetic front at
+Δx = 1e-3, T to 0.1) checks that the run file records the pick.
 """
 
 from __future__ import annotations
