@@ -103,14 +103,17 @@ def step_loop(prm, cfg, dt):
     return run
 
 
-def drop_case(dx, dtype, steps, warm_steps, repeats, parts=True, solver=None, fmt="dense"):
+def drop_case(
+    dx, dtype, steps, warm_steps, repeats, parts=True, solver=None, fmt="dense", scene_kw=None
+):
     from vesph_jax import equations as eq
     from vesph_jax import integrator as it
     from vesph_jax.drop_run import DROP_SOLVER_DEFAULTS, RunOptions, choose_dt
     from vesph_jax.neighbours import list_positions
     from vesph_jax.scenes.drop import DropImpact
 
-    scene = DropImpact(dx=dx, height=0.5 + 1.0 * dx / 0.02)  # lowest particle just above wall
+    # lowest particle just above the wall; `scene_kw`: other DropImpact fields (wall_rows.py)
+    scene = DropImpact(dx=dx, height=0.5 + 1.0 * dx / 0.02, **(scene_kw or {}))
     # the whole drop unless `solver` says mirror_x (the scene default, timed with --mirror)
     solver = {"neighbour_format": fmt, "mirror_x": False, **(solver or {})}
     cfg, st0 = scene.build(dtype, **{**DROP_SOLVER_DEFAULTS, **solver})
