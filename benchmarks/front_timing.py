@@ -24,6 +24,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from perturbation_sensitivity import code_version  # the sibling script (sys.path[0])
+
 OUT = Path(__file__).resolve().parent / "results" / "front_timing.json"
 
 
@@ -64,13 +66,7 @@ def main(argv=None) -> None:
         json.dumps(
             {
                 "command": "python benchmarks/front_timing.py " + " ".join(argv or sys.argv[1:]),
-                "commit": subprocess.run(
-                    ["git", "describe", "--always", "--dirty"],
-                    cwd=OUT.parent,
-                    capture_output=True,
-                    text=True,
-                    check=False,
-                ).stdout.strip(),
+                "commit": code_version(),
                 "jax": subprocess.run(
                     [sys.executable, "-c", "import jax; print(jax.__version__)"],
                     capture_output=True,

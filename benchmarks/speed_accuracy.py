@@ -55,10 +55,10 @@ import datetime
 import hashlib
 import json
 import statistics
-import subprocess
 from pathlib import Path
 
 import numpy as np
+from perturbation_sensitivity import code_version  # the sibling script (sys.path[0])
 
 from vesph_jax import accuracy
 from vesph_jax.accuracy import QUANTITIES, pareto, prediction_factor, single_run_error, t_quantile
@@ -381,19 +381,6 @@ FRONT_KEYS = (
 )
 
 
-def _commit() -> str:
-    try:
-        return subprocess.run(
-            ["git", "describe", "--always", "--dirty"],
-            cwd=RESULTS,
-            capture_output=True,
-            text=True,
-            check=False,
-        ).stdout.strip()
-    except OSError:
-        return ""
-
-
 def write_front(fronts, refs, unc, commit: str) -> None:
     default = "ensemble runs: median rollout + largest compile (often beside another run)"
     table = {
@@ -439,7 +426,7 @@ def main_today(write: bool) -> None:
     attach_errors(rows, refs, unc)
     apply_front_timing(rows)
     fronts = cli_front(rows)
-    commit = _commit()  # before anything is written (a written file makes the tree dirty)
+    commit = code_version()  # before anything is written (a written file makes the tree dirty)
     if write:
         write_front(fronts, refs, unc, commit)
     re02 = re02_points()

@@ -804,7 +804,7 @@ def cmd_resume(args, argv: list[str]) -> int:
         path = partial_path(path)
     if not os.path.isfile(path):
         raise UsageError(f"--resume {path!r}: no such file")
-    explicit_out = any(a == "--out" or a.startswith("--out=") for a in argv)
+    explicit_out = _given(argv, "--out")
     default_out = final_path(path) if _is_partial(path) else path
     out = _check_output(args.out if explicit_out else default_out, "--out")
     if _is_partial(out):
