@@ -5,6 +5,7 @@
     python benchmarks/perturbation_sensitivity.py --eps 1e-6 --seeds 0 1 --dt paper
     python benchmarks/perturbation_sensitivity.py --eps 1e-6 --seeds 0 --dt 5.2083e-6
     python benchmarks/perturbation_sensitivity.py --eps 1e-4 --seeds 0 1 --solver shift_cap=1.0
+    python benchmarks/perturbation_sensitivity.py --eps 1e-4 --seeds 0 1 --chunk-steps 234
     python benchmarks/perturbation_sensitivity.py --report cd728ff 1e95eb4   # ensemble table only
 
 Each run is the validation case (Re = 5, Wi = 1, β = 0.1, Δx = 4e-4 m, T to 6, the drop defaults)
@@ -37,6 +38,7 @@ def run(
     dt: str,
     dx: float,
     solver: dict | None = None,
+    chunk_steps: int = 2000,
 ) -> dict:
     from drop_convergence import perturbed_lattice  # the sibling script (sys.path[0])
 
@@ -46,7 +48,11 @@ def run(
     with perturbed_lattice(eps, seed):
         r = run_drop(
             RunOptions(
-                dx=dx, precision=precision, dt=dt_opt, solver={"mirror_x": mirror, **(solver or {})}
+                dx=dx,
+                precision=precision,
+                dt=dt_opt,
+                solver={"mirror_x": mirror, **(solver or {})},
+                chunk_steps=chunk_steps,
             )
         )
     s = r.summary
@@ -59,6 +65,7 @@ def run(
         dt=r.dt,
         dx=dx,
         solver=solver or {},
+        chunk_steps=chunk_steps,
         n_steps=r.n_steps,
         d_max=s["d_max"],
         T_d_max=s["T_d_max"],
@@ -93,7 +100,10 @@ def report(records: list, commits: list[str]) -> str:
     for r in records:
         if not any(str(r.get("commit", "")).startswith(c) for c in commits):
             continue
-        key = (r["precision"], r["dt_policy"], json.dumps(r.get("solver") or {}), r["dx"], r["eps"])
+        solver = json.dumps(r.get("solver") or {})
+        if r.get("chunk_steps", 2000) != 2000:  # records before session 19: the default
+            solver += f" chunk_steps={r['chunk_steps']}"
+        key = (r["precision"], r["dt_policy"], solver, r["dx"], r["eps"])
         groups.setdefault(key, []).append(r)
     lines = [
         "| precision | Δt | solver | Δx | ε | n | d_max mean ± s.e. (s.d.) "
@@ -136,6 +146,12 @@ def main(argv=None):
     ap.add_argument("--dt", default="auto", help="auto, paper or seconds")
     ap.add_argument("--dx", type=float, default=4e-4)
     ap.add_argument(
+        "--chunk-steps",
+        type=int,
+        default=2000,
+        help="steps per compiled chunk (RunOptions.chunk_steps; the list is rebuilt per chunk)",
+    )
+    ap.add_argument(
         "--solver",
         nargs="*",
         default=[],
@@ -168,6 +184,7 @@ def main(argv=None):
                 dt=args.dt,
                 dx=args.dx,
                 solver=solver,
+                chunk_steps=args.chunk_steps,
             )
             rec["command"] = cmd
             rec["commit"] = commit
