@@ -31,8 +31,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
-import statistics
 import sys
 from pathlib import Path
 
@@ -136,12 +134,10 @@ def report(records) -> str:
         "| d_max mean ± s.e. (s.d.) | d_min mean ± s.e. (s.d.) | closest pair [Δx] |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
+    from perturbation_sensitivity import mean_se_sd
+
     for key, rs in sorted(groups.items()):
-        cols = []
-        for q in ("d_max", "d_min"):
-            v = [r[q] for r in rs]
-            sd = statistics.stdev(v) if len(v) > 1 else float("nan")
-            cols.append(f"{statistics.fmean(v):.4f} ± {sd / math.sqrt(len(v)):.4f} ({sd:.4f})")
+        cols = [mean_se_sd([r[q] for r in rs]) for q in ("d_max", "d_min")]
         steps = sorted({r["n_steps"] for r in rs})
         pairs = [r["min_pair_over_dx"] for r in rs]
         lines.append(

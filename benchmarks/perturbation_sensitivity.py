@@ -90,6 +90,12 @@ def code_version() -> str:
         return ""
 
 
+def mean_se_sd(values: list) -> str:
+    """ "mean ± standard error (standard deviation)" of a sample, 4 decimals."""
+    sd = statistics.stdev(values) if len(values) > 1 else float("nan")
+    return f"{statistics.fmean(values):.4f} ± {sd / math.sqrt(len(values)):.4f} ({sd:.4f})"
+
+
 def report(records: list, commits: list[str]) -> str:
     """Ensemble table of the records whose commit starts with one of `commits` (the code
     versions that share today's defaults): per (precision, Δt policy, solver overrides, Δx, ε),
@@ -111,12 +117,7 @@ def report(records: list, commits: list[str]) -> str:
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for key, rs in sorted(groups.items()):
-        cols = []
-        for q in ("d_max", "d_min"):
-            v = [r[q] for r in rs]
-            m = statistics.fmean(v)
-            sd = statistics.stdev(v) if len(v) > 1 else float("nan")
-            cols.append(f"{m:.4f} ± {sd / math.sqrt(len(v)):.4f} ({sd:.4f})")
+        cols = [mean_se_sd([r[q] for r in rs]) for q in ("d_max", "d_min")]
         pairs = [r["min_pair_over_dx"] for r in rs]
         low = sum(r["d_min"] < 1.70 for r in rs)
         close = sum(p < 0.5 for p in pairs)
