@@ -34,6 +34,8 @@ import json
 import sys
 from pathlib import Path
 
+import numpy as np
+
 OUT = Path(__file__).parent / "results" / "dt_schedule.json"
 STEPS = {"paper": 120_000, "budget_8x": 15_000}
 
@@ -118,6 +120,8 @@ def run(eps, seed, precision, counter):
         d_min=s["d_min"],
         T_d_min=s["T_d_min"],
         min_pair_over_dx=s["min_pair_over_dx"],
+        # the end of the save interval in which the closest pair occurred
+        T_min_pair=float(r.T[1 + int(np.argmin(r.monitor["min_pair"]))]),
         max_mach=s["max_mach"],
         warnings=r.warnings,
         timing=r.timing,

@@ -11,6 +11,8 @@ speed):
 * the ensembles of `perturbation_sensitivity.py` (records of runs whose initial lattice is
   perturbed by ε = 1e-4 Δx; only those of `TODAY_COMMITS`; grouped by Δx, precision, Δt and
   kernel) and of `drop_convergence.py --eps 1e-4` at 2.5e-4 and 1.6e-4 m;
+* the variable-Δt ensembles of `dt_schedule.py` (session 19: a fraction of the automatic Δt over
+  a window of T, the acoustic limit of the current speed elsewhere);
 * the exact-lattice Δx ladders of `drop_convergence.py` (the cubic spline, the default, and the
   Wendland C2 kernel);
 * session 12's single runs at other constant Δt (`contact_line.py`, the released wall with the
@@ -66,8 +68,8 @@ from vesph_jax.accuracy import QUANTITIES, pareto, prediction_factor, single_run
 RESULTS = Path(__file__).resolve().parent / "results"
 FRONT = Path(__file__).resolve().parents[1] / "vesph_jax" / "data" / "accuracy_front.json"
 
-#: the commits (prefixes) whose `perturbation_sensitivity.py` records ran today's defaults
-#: (sessions 13–18; the first-order step, α = 0.1, the Adami wall as is or the bound 1.5 before
+#: the commits (prefixes) whose `perturbation_sensitivity.py` (and `dt_schedule.py`) records
+#: ran today's defaults (sessions 13–19; the first-order step, α = 0.1, the Adami wall as is or the bound 1.5 before
 #: them: at 4e-4 those have Δt = 1.04e-5 s, today's automatic Δt is 8.55e-6 s). e2a5627's two
 #: float32 records repeat cd728ff's seeds 0 and 1 to the last digit, and 5659ef5's ran the
 #: Kahan position sums (an option, off by default): both left out.
@@ -80,6 +82,8 @@ TODAY_COMMITS = (
     "66cff24",
     "aecc099",
     "1eab17e",
+    "deae2e7",
+    "4a03a2c",
 )
 #: SolverConfig's name of the default kernel (records without a kernel ran it)
 CUBIC = "cubic"
@@ -92,6 +96,7 @@ INPUTS = (
     "drop_convergence_re0.2.json",
     "drop_convergence_re0.2_ensemble.json",
     "front_timing.json",
+    "dt_schedule.json",
 )
 
 
@@ -139,6 +144,9 @@ def ensemble_configurations() -> list[dict]:
         and r["eps"] == 1e-4
         and r["mirror_x"]
         and set(r.get("solver") or {}) <= {"kernel"}
+        # session 19's runs with one save interval per chunk (to test that the chunking does
+        # not matter) are left out: the same Δt as the default chunks' ensemble
+        and r.get("chunk_steps", 2000) == 2000
     ]
     name = "drop_convergence_validation_ensemble.json"
     for r in json.loads((RESULTS / name).read_text())["runs"]:
@@ -166,6 +174,36 @@ def ensemble_configurations() -> list[dict]:
             wall_s=_wall([r["timing"] for r in rs]),
             min_pair_over_dx=min(r["min_pair_over_dx"] for r in rs),
             source=rs[0].get("source", "perturbation_sensitivity.json"),
+        )
+        for q in QUANTITIES:
+            v = [r[q] for r in rs]
+            row[q] = statistics.fmean(v)
+            row[f"{q}_sd"] = statistics.stdev(v) if len(v) > 1 else None
+        rows.append(row)
+    return rows
+
+
+def schedule_configurations() -> list[dict]:
+    """One row per variable-Δt schedule of `dt_schedule.py` (today's records only)."""
+    groups: dict = {}
+    for r in json.loads((RESULTS / "dt_schedule.json").read_text()):
+        if str(r.get("commit", ""))[:7] in TODAY_COMMITS and r["eps"] == 1e-4:
+            w0, w1 = r["window"]
+            policy = f"{r['factor']:g} × auto over T {w0:g}–{w1:g}, speed-based elsewhere"
+            groups.setdefault((r["precision"], policy), []).append(r)
+    rows = []
+    for (prec, policy), rs in sorted(groups.items()):
+        row = dict(
+            dx=4e-4,
+            precision=prec,
+            dt_policy=policy,
+            dt=None,
+            n_steps=max(r["n_steps"] for r in rs),
+            kernel=CUBIC,
+            n=len(rs),
+            wall_s=_wall([r["timing"] for r in rs]),
+            min_pair_over_dx=min(r["min_pair_over_dx"] for r in rs),
+            source="dt_schedule.json",
         )
         for q in QUANTITIES:
             v = [r[q] for r in rs]
@@ -235,6 +273,8 @@ def _label(row) -> str:
         s += " f32"
     if row["dt_policy"] == "paper":
         s += ", paper's Δt"
+    elif row["dt"] is None:
+        s += ", variable Δt"
     elif row["dt_policy"] != "auto":
         s += f", Δt {row['dt']:.3g} s"
     if row["kernel"] == "wendland_c2":
@@ -421,7 +461,7 @@ def main_today(write: bool) -> None:
     conv = json.loads((RESULTS / "drop_convergence_validation.json").read_text())
     refs = {q: _reference(conv, q) for q in QUANTITIES}
     ens = ensemble_configurations()
-    rows = ens + single_configurations()
+    rows = ens + schedule_configurations() + single_configurations()
     unc = reference_uncertainty(ens, refs)
     attach_errors(rows, refs, unc)
     apply_front_timing(rows)

@@ -16,6 +16,20 @@ jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_compilation_cache_dir", str(REPO / ".jax_cache"))
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
 
+
+def subprocess_env(**extra) -> dict:
+    """`os.environ` for a test's child Python process, with the suite's persistent compilation
+    cache, so that the child and this process share the programs both compile."""
+    import os
+
+    return dict(
+        os.environ,
+        JAX_COMPILATION_CACHE_DIR=str(REPO / ".jax_cache"),
+        JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0.5",
+        **extra,
+    )
+
+
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402

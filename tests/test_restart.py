@@ -3,7 +3,6 @@ leaves a readable file with every finished chunk that `--resume` completes."""
 
 from __future__ import annotations
 
-import os
 import signal
 import subprocess
 import sys
@@ -12,7 +11,7 @@ import time
 import h5py
 import numpy as np
 import pytest
-from conftest import TINY_RUN_ARGS
+from conftest import TINY_RUN_ARGS, subprocess_env
 
 from vesph_jax.drop_run import RunOptions, run_drop
 
@@ -73,7 +72,8 @@ def test_killed_run_is_readable_and_resumable(tmp_path, tiny_run_file):
         "--out",
         str(out),
     ]
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    # the resume below runs the program this child compiles (shared persistent cache)
+    env = subprocess_env(PYTHONUNBUFFERED="1")
     proc = subprocess.Popen(
         [sys.executable, "-m", "vesph_jax.cli", "run", *args],
         stderr=subprocess.PIPE,

@@ -230,11 +230,13 @@ def test_batch_sharded_over_two_cpu_devices():
     both batch modes (each device runs its members as a batch of its own, two here), also
     across chunks after a reallocation for an (injected) neighbour overflow."""
     import json
-    import os
     import subprocess
     import sys
 
-    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
+    from conftest import subprocess_env
+
+    # the single runs below are the programs `test_batch_equals_single_runs` compiled
+    env = subprocess_env(XLA_FLAGS="--xla_force_host_platform_device_count=2")
     p = subprocess.run(
         [sys.executable, "-c", SHARDED], capture_output=True, text=True, env=env, timeout=900
     )
