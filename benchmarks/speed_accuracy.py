@@ -135,6 +135,15 @@ def _ladder_run(r: dict, name: str) -> dict:
     )
 
 
+def _with_stats(row: dict, rs: list[dict]) -> dict:
+    """`row` with the mean and s.d. (None for one run) of each quantity over the runs `rs`."""
+    for q in QUANTITIES:
+        v = [r[q] for r in rs]
+        row[q] = statistics.fmean(v)
+        row[f"{q}_sd"] = statistics.stdev(v) if len(v) > 1 else None
+    return row
+
+
 def ensemble_configurations() -> list[dict]:
     """One row per (Δx, precision, Δt policy, kernel) of today's perturbed runs."""
     recs = [
@@ -175,11 +184,7 @@ def ensemble_configurations() -> list[dict]:
             min_pair_over_dx=min(r["min_pair_over_dx"] for r in rs),
             source=rs[0].get("source", "perturbation_sensitivity.json"),
         )
-        for q in QUANTITIES:
-            v = [r[q] for r in rs]
-            row[q] = statistics.fmean(v)
-            row[f"{q}_sd"] = statistics.stdev(v) if len(v) > 1 else None
-        rows.append(row)
+        rows.append(_with_stats(row, rs))
     return rows
 
 
@@ -205,11 +210,7 @@ def schedule_configurations() -> list[dict]:
             min_pair_over_dx=min(r["min_pair_over_dx"] for r in rs),
             source="dt_schedule.json",
         )
-        for q in QUANTITIES:
-            v = [r[q] for r in rs]
-            row[q] = statistics.fmean(v)
-            row[f"{q}_sd"] = statistics.stdev(v) if len(v) > 1 else None
-        rows.append(row)
+        rows.append(_with_stats(row, rs))
     return rows
 
 
