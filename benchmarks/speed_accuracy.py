@@ -84,6 +84,7 @@ TODAY_COMMITS = (
     "1eab17e",
     "deae2e7",
     "4a03a2c",
+    "7a8405b",
 )
 #: SolverConfig's name of the default kernel (records without a kernel ran it)
 CUBIC = "cubic"
