@@ -14,11 +14,15 @@ script tries the remaining policy, a Δt that changes per save interval (Δt T =
   maximum speed at the interval's start (Morris et al. 1997's coefficient, as `timestep`), capped
   by the scene's other limits (viscous, polymer, body force).
 
-Each interval takes the whole number of steps that lands on the save grid (`timestep.
+An interval is in the window when its midpoint is. Each interval takes the whole number of steps that lands on the save grid (`timestep.
 steps_per_interval`'s rule, evaluated inside the compiled chunk from the traced state), so the
 saves are at the same times as the constant-Δt runs. The kick-drift-kick step takes its Δt per
 step, so a change of Δt between intervals needs nothing else. The schedule is applied by
-replacing `integrator.save_interval` in this process (a benchmark, not a solver option).
+replacing `integrator.save_interval` in this process (a benchmark, not a solver option). Outside
+the window the run's speed warning compares each interval's maximum speed with the speed its Δt
+was sized for (margin × the start's); `warnings` in a record lists it. The `DropResult`'s
+`n_steps` and `dt` are those of the constant automatic Δt: a record's `n_steps` is the state's
+own step counter, and a failure's reported time assumes the constant Δt.
 
 Each run is the validation case (Re = 5, Wi = 1, β = 0.1, Δx = 4e-4, T to 6, the drop defaults,
 float64 unless --precision) with the initial lattice perturbed by N(0, (ε Δx)²) as in
@@ -30,6 +34,7 @@ timing, the command and the commit).
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import sys
 from pathlib import Path
@@ -73,13 +78,19 @@ def install_schedule(window, factor, margin, counter):
         other.pop("acoustic")
         dtype = st.x.dtype
         tau = dt * n_steps.astype(dtype)  # the save interval [s]
-        T = st.t / scene.time_scale
+        # the interval's midpoint: its start, st.t, lies within round-off of a save time, on
+        # either side (before session 19's fix the start was compared, so `--window 1.2 2.4`
+        # refined the intervals starting at T = 1.3 … 2.4, i.e. ran the window [1.3, 2.5))
+        T = (st.t + 0.5 * tau) / scene.time_scale
         fluid = jnp.arange(st.n) < cfg.n_fluid
         vmax = jnp.sqrt(jnp.max(jnp.where(fluid, st.vx * st.vx + st.vy * st.vy, 0.0)))
         dt_ac = jnp.minimum(0.25 * cfg.h / (scene.c + margin * vmax), min(other.values()))
         in_win = (T >= window[0]) & (T < window[1])
         dt_max = jnp.where(in_win, factor * dt_auto, dt_ac)
         n = jnp.maximum(1, jnp.ceil(tau / dt_max * (1.0 - 1e-12))).astype(jnp.int32)
+        # the speed check (warning bit WARN_SPEED) against the speed the interval's Δt was
+        # sized for: margin × the start's max|v| outside the window, the bound inside it
+        vb = jnp.where(in_win, v_bound, margin * vmax)
         return orig_interval(
             st,
             nbrs,
@@ -87,7 +98,7 @@ def install_schedule(window, factor, margin, counter):
             prm,
             cfg,
             tau / n.astype(dtype),
-            v_bound,
+            vb,
             n,
             static_steps=False,
             checkpoint=checkpoint,
@@ -128,10 +139,16 @@ def run(eps, seed, precision, counter):
     )
 
 
+def window_ran(r: dict) -> list:
+    """The window a record's run refined: `window_ran` where the record was corrected (runs
+    before the midpoint test, see `install_schedule`), else the requested `window`."""
+    return r.get("window_ran", r["window"])
+
+
 def report(records) -> str:
     groups: dict = {}
     for r in records:
-        key = (r["precision"], tuple(r["window"]), r["factor"], r["margin"], r["eps"])
+        key = (r["precision"], tuple(window_ran(r)), r["factor"], r["margin"], r["eps"])
         groups.setdefault(key, []).append(r)
     lines = [
         "| precision | window T | factor | margin | ε | n | steps (× fewer than the paper's) "
@@ -165,8 +182,8 @@ def main(argv=None):
     if args.report:
         print(report(json.loads(OUT.read_text())))
         return
-    if not (0 < args.factor <= 2 and args.margin >= 1 and args.window[0] < args.window[1]):
-        ap.error("need 0 < factor <= 2, margin >= 1 and T0 < T1")
+    if not (0 < args.factor <= 1 and args.margin >= 1 and args.window[0] < args.window[1]):
+        ap.error("need 0 < factor <= 1 (a fraction of the automatic Δt), margin >= 1, T0 < T1")
     import jax
 
     if args.precision == "float64":
@@ -179,6 +196,8 @@ def main(argv=None):
     for seed in args.seeds:
         rec = run(args.eps, seed, args.precision, counter)
         rec.update(window=args.window, factor=args.factor, margin=args.margin)
+        # the script's own hash: session 19's first records ran an uncommitted copy of it
+        rec["script_sha256"] = hashlib.sha256(Path(__file__).read_bytes()).hexdigest()[:16]
         rec["command"] = cmd
         rec["commit"] = code_version()
         print(json.dumps(rec), flush=True)

@@ -66,6 +66,8 @@ def run(
         dx=dx,
         solver=solver or {},
         chunk_steps=chunk_steps,
+        # what ran: save intervals per compiled chunk (at least one, whatever chunk_steps)
+        chunk_saves=max(1, chunk_steps // r.dt_info["steps_per_save"]),
         n_steps=r.n_steps,
         d_max=s["d_max"],
         T_d_max=s["T_d_max"],
@@ -160,6 +162,8 @@ def main(argv=None):
         help="SolverConfig overrides, e.g. shift_cap=1.0 (the solver keys of `vesph run --set`)",
     )
     args = ap.parse_args(argv)
+    if args.chunk_steps < 1:
+        ap.error(f"--chunk-steps must be a whole number of steps >= 1, got {args.chunk_steps}")
     if args.report:
         print(report(json.loads(OUT.read_text()), args.report))
         return

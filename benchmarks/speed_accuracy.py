@@ -60,7 +60,8 @@ import statistics
 from pathlib import Path
 
 import numpy as np
-from perturbation_sensitivity import code_version  # the sibling script (sys.path[0])
+from dt_schedule import window_ran  # the sibling scripts (sys.path[0])
+from perturbation_sensitivity import code_version
 
 from vesph_jax import accuracy
 from vesph_jax.accuracy import QUANTITIES, pareto, prediction_factor, single_run_error, t_quantile
@@ -97,7 +98,6 @@ INPUTS = (
     "drop_convergence_re0.2.json",
     "drop_convergence_re0.2_ensemble.json",
     "front_timing.json",
-    "dt_schedule.json",
 )
 
 
@@ -194,13 +194,16 @@ def schedule_configurations() -> list[dict]:
     groups: dict = {}
     for r in json.loads((RESULTS / "dt_schedule.json").read_text()):
         if str(r.get("commit", ""))[:7] in TODAY_COMMITS and r["eps"] == 1e-4:
-            w0, w1 = r["window"]
-            policy = f"{r['factor']:g} × auto over T {w0:g}–{w1:g}, speed-based elsewhere"
+            w0, w1 = window_ran(r)
+            policy = (
+                f"{r['factor']:g} × auto over T {w0:g}–{w1:g}, "
+                f"{r['margin']:g} × the speed's acoustic limit elsewhere"
+            )
             groups.setdefault((r["precision"], policy), []).append(r)
     rows = []
     for (prec, policy), rs in sorted(groups.items()):
         row = dict(
-            dx=4e-4,
+            dx=4e-4,  # dt_schedule.py runs the validation case at the default Δx
             precision=prec,
             dt_policy=policy,
             dt=None,
@@ -276,7 +279,7 @@ def _label(row) -> str:
     if row["dt_policy"] == "paper":
         s += ", paper's Δt"
     elif row["dt"] is None:
-        s += ", variable Δt"
+        s += f", variable Δt ({row['dt_policy'].split(',')[0]})"
     elif row["dt_policy"] != "auto":
         s += f", Δt {row['dt']:.3g} s"
     if row["kernel"] == "wendland_c2":

@@ -19,7 +19,10 @@ jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
 
 def subprocess_env(**extra) -> dict:
     """`os.environ` for a test's child Python process, with the suite's persistent compilation
-    cache, so that the child and this process share the programs both compile."""
+    cache, so that the child and this process share the programs both compile. (The child then
+    need not start cold, unlike `vesph` run by a user, which sets no persistent cache: no test
+    here measures or relies on a cold start. JAX leaves the forced host device count out of its
+    cache key, so a child with two host devices may reuse single-device programs.)"""
     import os
 
     return dict(
