@@ -86,6 +86,7 @@ TODAY_COMMITS = (
     "deae2e7",
     "4a03a2c",
     "7a8405b",
+    "cf757d3",
 )
 #: SolverConfig's name of the default kernel (records without a kernel ran it)
 CUBIC = "cubic"
