@@ -53,7 +53,6 @@ def install_schedule(window, factor, margin, counter):
     from vesph_jax import integrator as it
     from vesph_jax.drop_run import RunOptions, choose_dt
     from vesph_jax.scenes.drop import DropImpact
-    from vesph_jax.timestep import stability_limits
 
     orig_interval = it.save_interval
     orig_simulate = it.Simulator.simulate
@@ -64,18 +63,9 @@ def install_schedule(window, factor, margin, counter):
         if static_steps:
             raise ValueError("the Δt schedule needs the forward path (a traced trip count)")
         scene = DropImpact(dx=cfg.dx)
-        dt_auto, _ = choose_dt(RunOptions(dx=cfg.dx), scene, cfg.h)
-        other = stability_limits(
-            h=cfg.h,
-            rho0=scene.rho0,
-            c=scene.c,
-            eta0=scene.eta0,
-            beta=scene.beta,
-            lam=scene.lam,
-            g=scene.g,
-            v_bound=0.0,
-        )
-        other.pop("acoustic")
+        dt_auto, info = choose_dt(RunOptions(dx=cfg.dx), scene, cfg.h)
+        # the scene's limits other than the acoustic one do not depend on the velocity bound
+        other = {k: v for k, v in info["limits"].items() if k != "acoustic"}
         dtype = st.x.dtype
         tau = dt * n_steps.astype(dtype)  # the save interval [s]
         # the interval's midpoint: its start, st.t, lies within round-off of a save time, on
