@@ -1,0 +1,177 @@
+"""Where the drop's run-to-run scatter comes from: the growth of a tiny initial perturbation.
+
+    python benchmarks/chaos_source.py --variants default no_anticlump --t-end 6
+    python benchmarks/chaos_source.py --variants wendland_no_anticlump --eps 0 --dt-b paper
+    python benchmarks/chaos_source.py --report
+
+The validation case (Re = 5, Wi = 1, β = 0.1, Δx = 4e-4, the drop defaults, float64, the
+automatic Δt) scatters from run to run: 1e-4 Δx of noise on the initial lattice moves d_min
+by ±1.9 % (95 %, `perturbation_sensitivity.py`), so the issue's "within 0.5 % of the fixed-Δt
+result" can only be judged on ensemble means. This script finds which part of the method
+amplifies the noise. For each variant (a set of `--set` overrides) it runs the exact lattice
+and the lattice perturbed by N(0, (ε Δx)²), ε = 1e-9 by default (`perturbation_sensitivity.py`'s
+noise, seed 0), and records the RMS distance between the same particles of the two runs at the
+save times, in units of Δx, with each run's d_max, d_min and closest pair. With `--eps 0
+--dt-b paper` the second run is the exact lattice at the paper's Δt = 1e-6 s instead: the
+distance and the diagnostics of the two then measure the time step's effect alone.
+
+A run whose equations are smooth in the positions amplifies ε by a modest factor (the drift
+of the two runs grows like the flow's own strain); a switch or a stiff repulsion that the
+perturbation tips one way or the other makes the distance jump to a fraction of Δx (then
+the two runs are different samples of one ensemble, and so are runs at two Δt).
+
+Appends one record per variant to `benchmarks/results/chaos_source.json`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import fcntl
+import hashlib
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+OUT = Path(__file__).resolve().parent / "results" / "chaos_source.json"
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+#: the variants: name -> (solver overrides, scene overrides, shifting on)
+VARIANTS = {
+    "default": ({}, {}, True),
+    "no_shifting": ({}, {}, False),
+    "no_anticlump": ({"shift_anticlump": 0.0}, {}, True),
+    "anticlump_0.1": ({"shift_anticlump": 0.1}, {}, True),
+    "no_band": ({"shift_band": False}, {}, True),
+    "no_artificial_stress": ({"artificial_stress": False}, {}, True),
+    "wall_as_is": ({"wall_suction": True, "wall_adhesion": True}, {}, True),
+    "shift_cap_1": ({"shift_cap": 1.0}, {}, True),
+    "absolute_speed": ({"shift_velocity": "absolute"}, {}, True),
+    "end_scheme": ({"time_scheme": "end"}, {}, True),
+    "wendland": ({"kernel": "wendland_c2"}, {}, True),
+    "wendland_no_anticlump": ({"kernel": "wendland_c2", "shift_anticlump": 0.0}, {}, True),
+}
+#: the times (units of d₀/V) at which the distance is reported (first contact is T ≈ 1.3)
+REPORT_T = (1.4, 1.6, 1.8, 2.0, 2.4, 3.0, 4.0, 5.0, 6.0)
+
+
+def run_pair(name: str, t_end: float, eps: float, save_every: float, dt_b: str = "auto") -> dict:
+    """The exact lattice at the automatic Δt against the lattice perturbed by `eps` at `dt_b`
+    ("auto", "paper" or seconds; with another Δt than auto, eps = 0 compares two Δt)."""
+    from drop_convergence import perturbed_lattice
+    from perturbation_sensitivity import code_version
+
+    from vesph_jax.drop_run import RunOptions, run_drop
+
+    solver, scene, shifting = VARIANTS[name]
+    runs, fields = [], []
+    for e, dt in ((0.0, "auto"), (eps, dt_b)):
+        t0 = time.perf_counter()
+        with perturbed_lattice(e, 0):
+            r = run_drop(
+                RunOptions(
+                    dx=4e-4,
+                    precision="float64",
+                    t_end=t_end,
+                    save_every=save_every,
+                    dt=dt if dt in ("auto", "paper") else float(dt),
+                    shifting=shifting,
+                    solver=dict(solver),
+                    scene=dict(scene),
+                )
+            )
+        s = {
+            k: (v if not isinstance(v, float) or np.isfinite(v) else None)
+            for k, v in r.summary.items()
+        }
+        runs.append(
+            dict(
+                eps=e,
+                dt_policy=dt,
+                d_max=s["d_max"],
+                T_d_max=s["T_d_max"],
+                d_min=s.get("d_min"),
+                T_d_min=s.get("T_d_min"),
+                min_pair_over_dx=s["min_pair_over_dx"],
+                n_steps=r.n_steps,
+                dt=r.dt,
+                wall_s=time.perf_counter() - t0,
+            )
+        )
+        fields.append((np.asarray(r.T), np.asarray(r.fields["x"]), np.asarray(r.fields["y"])))
+    (T, x0, y0), (_, x1, y1) = fields
+    rms = np.sqrt(np.mean((x0 - x1) ** 2 + (y0 - y1) ** 2, axis=1)) / 4e-4
+    return dict(
+        variant=name,
+        solver=solver,
+        scene=scene,
+        shifting=shifting,
+        eps=eps,
+        dt_b=dt_b,
+        t_end=t_end,
+        T=[float(t) for t in T],
+        rms_over_dx=[float(v) for v in rms],
+        runs=runs,
+        commit=code_version(),
+        script_sha256=hashlib.sha256(Path(__file__).read_bytes()).hexdigest()[:16],
+        command="python benchmarks/chaos_source.py " + " ".join(sys.argv[1:]),
+    )
+
+
+def _at(rec: dict, t: float) -> float:
+    T = np.asarray(rec["T"])
+    i = int(np.argmin(np.abs(T - t)))
+    return rec["rms_over_dx"][i] if abs(T[i] - t) < 1e-6 else float("nan")
+
+
+def report(records: list[dict]) -> str:
+    head = "| variant | " + " | ".join(f"T = {t:g}" for t in REPORT_T)
+    head += " | d_max | d_min | closest pair (Δx) |"
+    lines = [head, "| --- " * (len(REPORT_T) + 4) + "|"]
+    for rec in records:
+        label = rec["variant"]
+        if rec.get("dt_b", "auto") != "auto":
+            label += f" (auto vs {rec['dt_b']}, ε = {rec['eps']:g})"
+        cells = [f"{_at(rec, t):.1e}" if np.isfinite(_at(rec, t)) else "" for t in REPORT_T]
+        r0, r1 = rec["runs"]
+
+        for k, fmt in (("d_max", ".4f"), ("d_min", ".4f"), ("min_pair_over_dx", ".3f")):
+            a, b = r0.get(k), r1.get(k)
+            cells.append("" if a is None or b is None else f"{a:{fmt}} / {b:{fmt}}")
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--variants", nargs="+", choices=sorted(VARIANTS), default=["default"])
+    ap.add_argument("--t-end", type=float, default=6.0)
+    ap.add_argument("--eps", type=float, default=1e-9, help="noise in units of Δx")
+    ap.add_argument(
+        "--dt-b",
+        default="auto",
+        help="Δt of the second run: auto, paper or seconds (with --eps 0: two Δt compared)",
+    )
+    ap.add_argument("--save-every", type=float, default=0.1)
+    ap.add_argument("--report", action="store_true", help="print the table of the records")
+    args = ap.parse_args()
+    if args.report:
+        print(report(json.loads(OUT.read_text()) if OUT.exists() else []))
+        return
+    if not 0 <= args.eps < 0.1 or (args.eps == 0 and args.dt_b == "auto"):
+        ap.error(f"--eps must be in (0, 0.1) (units of Δx; 0 only with --dt-b), got {args.eps}")
+    for name in args.variants:
+        rec = run_pair(name, args.t_end, args.eps, args.save_every, args.dt_b)
+        # two processes may append to the same file: read and write under a lock
+        with open(OUT.with_suffix(".lock"), "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            recs = json.loads(OUT.read_text()) if OUT.exists() else []
+            recs.append(rec)
+            OUT.write_text(json.dumps(recs, indent=1) + "\n")
+        print(report([rec]).splitlines()[-1], flush=True)
+
+
+if __name__ == "__main__":
+    main()
