@@ -221,3 +221,59 @@ def test_row_sums_promote_columns_and_refuse_integers():
     np.testing.assert_array_equal(n, [1.0, 3.0])
     with pytest.raises(TypeError, match="floating-point"):
         eq.row_sums((jnp.ones((2, 3), jnp.int32),))
+
+
+def test_anticlump_excess_form_zero_on_lattice_and_repels_close_pairs():
+    """`shift_anticlump_form="excess"`: R max((W_ij/W(Δx))ⁿ − 1, 0) vanishes on a regular
+    lattice, at its edges too (Lind's form adds R × the lattice's ∇C there), and pushes a
+    close pair (0.3 Δx) apart, against a numpy pair-by-pair sum."""
+    from vesph_jax.kernels import cubic_dw
+
+    x, y = square_lattice(10, DX)
+    n = x.size
+    prm = fluid_params(rho0=1000.0, dtype=jnp.float64)
+    z = jnp.zeros(n)
+    rho = jnp.full(n, 1000.0)
+    r_anti = 0.2
+
+    def sums(xx, yy, form):
+        cfg = SolverConfig(
+            dx=DX,
+            n_fluid=n,
+            box=(0.1, 0.1),
+            shift_anticlump=r_anti,
+            shift_anticlump_form=form,
+        )
+        idx = brute_idx(xx, yy, cfg.r_cut * 1.01)
+        pr = eq.pair_geometry(jnp.asarray(xx), jnp.asarray(yy), idx, cfg)
+        return eq.pass_one(pr, z, z, rho, prm, cfg, detection=True), cfg
+
+    p1, _ = sums(x, y, "excess")
+    # on the exact lattice the shift gradient is the plain ∇C, edges included
+    np.testing.assert_allclose(np.asarray(p1.scx), np.asarray(p1.gcx), rtol=0, atol=1e-12 / DX)
+    np.testing.assert_allclose(np.asarray(p1.scy), np.asarray(p1.gcy), rtol=0, atol=1e-12 / DX)
+    p1l, _ = sums(x, y, "lind")
+    edge = int(np.argmin(x + y))  # a corner particle: ∇C is large and Lind's term adds to it
+    assert abs(float(p1l.scx[edge] - p1l.gcx[edge])) > 0.05 * abs(float(p1l.gcx[edge]))
+
+    x2, y2 = x.copy(), y.copy()
+    x2[44] = x2[45] - 0.3 * DX
+    y2[44] = y2[45]
+    p1, cfg = sums(x2, y2, "excess")
+    h = cfg.h
+    wdx = float(cubic_w(jnp.asarray(DX), h))
+    ref = np.zeros(n)
+    for a in (44, 45):
+        for b in range(n):
+            d = np.array([x2[a] - x2[b], y2[a] - y2[b]])
+            r = np.hypot(*d)
+            if a == b or r >= 2 * h:
+                continue
+            f = (float(cubic_w(jnp.asarray(r), h)) / wdx) ** cfg.art_n
+            ref[a] += (
+                DX * DX * r_anti * max(f - 1.0, 0.0) * float(cubic_dw(jnp.asarray(r), h)) * d[0] / r
+            )
+    got = np.asarray(p1.scx - p1.gcx)
+    np.testing.assert_allclose(got[[44, 45]], ref[[44, 45]], rtol=1e-9)
+    # −(shift gradient) of 44 points away from 45 (to −x), of 45 away from 44 (to +x)
+    assert -got[44] < 0 < -got[45]

@@ -17,6 +17,7 @@ CONSTITUTIVE = ("tau", "log")
 NEIGHBOUR_FORMAT = ("dense", "ordered_sparse")
 TIME_SCHEME = ("midpoint", "end")
 KERNEL = ("cubic", "wendland_c2")
+ANTICLUMP_FORM = ("lind", "excess")
 #: Allowed values of the string-valued choices (checked here and, before any compute, by the CLI).
 CHOICE_VALUES = {
     "shift_velocity": SHIFT_VELOCITY,
@@ -27,6 +28,7 @@ CHOICE_VALUES = {
     "neighbour_format": NEIGHBOUR_FORMAT,
     "time_scheme": TIME_SCHEME,
     "kernel": KERNEL,
+    "shift_anticlump_form": ANTICLUMP_FORM,
 }
 
 
@@ -74,6 +76,11 @@ class SolverConfig:
         shift_anticlump: R of the anti-clumping term of Lind et al. (2012, eq. 11): the shift
             uses Σ_j V_j [1 + R (W_ij/W(Δx))ⁿ] ∇_i W_ij (n = `art_n`) instead of ∇C; 0 is the
             spec's plain ∇C, Lind et al. use R = 0.2 [choice].
+        shift_anticlump_form: "lind" is Lind et al.'s f_ij = (W_ij/W(Δx))ⁿ; "excess" takes
+            max(f_ij − 1, 0), only the pairs closer than Δx [choice, session 20]. On a regular
+            lattice Lind's term adds R × the lattice part of ∇C (f = 1 at the spacing), also
+            its normal part at a free surface; the excess form is exactly zero there and acts
+            on close pairs only (`benchmarks/chaos_source.py`).
         surface_threshold: ρ*/ρ₀ below which a particle is a surface candidate (paper: 0.97).
         wall_stress: polymer stress on wall particles: "shepard" (extrapolated from the fluid,
             spec §3 [choice]) or "zero".
@@ -187,6 +194,7 @@ class SolverConfig:
     shift_velocity: str = "absolute"
     shift_cap: float = 0.1
     shift_anticlump: float = 0.0
+    shift_anticlump_form: str = "lind"
     surface_threshold: float = 0.97
     wall_stress: str = "shepard"
     artificial_stress: bool = False

@@ -40,6 +40,7 @@ SOLVER_CHOICES = {
     "shift_velocity": str,
     "shift_cap": float,
     "shift_anticlump": float,
+    "shift_anticlump_form": str,
     "surface_threshold": float,
     "wall_stress": str,
     "artificial_stress": bool,

@@ -486,6 +486,10 @@ def pass_one(
         # concentration gradient of the shift pushes close pairs apart (anti-clumping)
         q = pr.w / kernel_w(cfg.kernel)(jnp.asarray(cfg.dx, pr.w.dtype), cfg.h)
         fn = q * q * q * q if cfg.art_n == 4.0 else q**cfg.art_n  # pow is exp(log): slow
+        if cfg.shift_anticlump_form == "excess":
+            # only the pairs closer than Δx (f > 1); zero on a regular lattice, at a free
+            # surface too (`SolverConfig.shift_anticlump_form`)
+            fn = jnp.maximum(fn - 1.0, 0.0)
         fac = cfg.shift_anticlump * fn
         cols_i += [vj * fac * gx, vj * fac * gy]
         cols_j += [-vi * fac * gx, -vi * fac * gy]
