@@ -10,7 +10,7 @@ by ±1.9 % (95 %, `perturbation_sensitivity.py`), so the issue's "within 0.5 % o
 result" can only be judged on ensemble means. This script finds which part of the method
 amplifies the noise. For each variant (a set of `--set` overrides) it runs the exact lattice
 and the lattice perturbed by N(0, (ε Δx)²), ε = 1e-9 by default (`perturbation_sensitivity.py`'s
-noise, seed 0), and records the RMS distance between the same particles of the two runs at the
+noise, `--seed`), and records the RMS distance between the same particles of the two runs at the
 save times, in units of Δx, with each run's d_max, d_min and closest pair. With `--eps 0
 --dt-b paper` the second run is the exact lattice at the paper's Δt = 1e-6 s instead: the
 distance and the diagnostics of the two then measure the time step's effect alone.
@@ -52,12 +52,20 @@ VARIANTS = {
     "end_scheme": ({"time_scheme": "end"}, {}, True),
     "wendland": ({"kernel": "wendland_c2"}, {}, True),
     "wendland_no_anticlump": ({"kernel": "wendland_c2", "shift_anticlump": 0.0}, {}, True),
+    "excess_anticlump": ({"shift_anticlump_form": "excess"}, {}, True),
+    "wendland_excess_anticlump": (
+        {"kernel": "wendland_c2", "shift_anticlump_form": "excess"},
+        {},
+        True,
+    ),
 }
 #: the times (units of d₀/V) at which the distance is reported (first contact is T ≈ 1.3)
 REPORT_T = (1.4, 1.6, 1.8, 2.0, 2.4, 3.0, 4.0, 5.0, 6.0)
 
 
-def run_pair(name: str, t_end: float, eps: float, save_every: float, dt_b: str = "auto") -> dict:
+def run_pair(
+    name: str, t_end: float, eps: float, save_every: float, dt_b: str = "auto", seed: int = 0
+) -> dict:
     """The exact lattice at the automatic Δt against the lattice perturbed by `eps` at `dt_b`
     ("auto", "paper" or seconds; with another Δt than auto, eps = 0 compares two Δt)."""
     from drop_convergence import perturbed_lattice
@@ -69,7 +77,7 @@ def run_pair(name: str, t_end: float, eps: float, save_every: float, dt_b: str =
     runs, fields = [], []
     for e, dt in ((0.0, "auto"), (eps, dt_b)):
         t0 = time.perf_counter()
-        with perturbed_lattice(e, 0):
+        with perturbed_lattice(e, seed):
             r = run_drop(
                 RunOptions(
                     dx=4e-4,
@@ -109,6 +117,7 @@ def run_pair(name: str, t_end: float, eps: float, save_every: float, dt_b: str =
         scene=scene,
         shifting=shifting,
         eps=eps,
+        seed=seed,
         dt_b=dt_b,
         t_end=t_end,
         T=[float(t) for t in T],
@@ -134,6 +143,8 @@ def report(records: list[dict]) -> str:
         label = rec["variant"]
         if rec.get("dt_b", "auto") != "auto":
             label += f" (auto vs {rec['dt_b']}, ε = {rec['eps']:g})"
+        elif rec["eps"] != 1e-9:
+            label += f" (ε = {rec['eps']:g}, seed {rec.get('seed', 0)})"
         cells = [f"{_at(rec, t):.1e}" if np.isfinite(_at(rec, t)) else "" for t in REPORT_T]
         r0, r1 = rec["runs"]
 
@@ -154,6 +165,7 @@ def main() -> None:
         default="auto",
         help="Δt of the second run: auto, paper or seconds (with --eps 0: two Δt compared)",
     )
+    ap.add_argument("--seed", type=int, default=0, help="seed of the noise")
     ap.add_argument("--save-every", type=float, default=0.1)
     ap.add_argument("--report", action="store_true", help="print the table of the records")
     args = ap.parse_args()
@@ -163,7 +175,7 @@ def main() -> None:
     if not 0 <= args.eps < 0.1 or (args.eps == 0 and args.dt_b == "auto"):
         ap.error(f"--eps must be in (0, 0.1) (units of Δx; 0 only with --dt-b), got {args.eps}")
     for name in args.variants:
-        rec = run_pair(name, args.t_end, args.eps, args.save_every, args.dt_b)
+        rec = run_pair(name, args.t_end, args.eps, args.save_every, args.dt_b, args.seed)
         # two processes may append to the same file: read and write under a lock
         with open(OUT.with_suffix(".lock"), "w") as lock:
             fcntl.flock(lock, fcntl.LOCK_EX)
