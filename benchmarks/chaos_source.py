@@ -58,6 +58,11 @@ VARIANTS = {
         {},
         True,
     ),
+    "wendland_excess_anticlump_0.3": (
+        {"kernel": "wendland_c2", "shift_anticlump_form": "excess", "shift_anticlump": 0.3},
+        {},
+        True,
+    ),
 }
 #: the times (units of d₀/V) at which the distance is reported (first contact is T ≈ 1.3)
 REPORT_T = (1.4, 1.6, 1.8, 2.0, 2.4, 3.0, 4.0, 5.0, 6.0)
