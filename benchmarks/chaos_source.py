@@ -29,6 +29,8 @@ import argparse
 import fcntl
 import hashlib
 import json
+import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -46,7 +48,8 @@ VARIANTS = {
     "anticlump_0.1": ({"shift_anticlump": 0.1}, {}, True),
     "no_band": ({"shift_band": False}, {}, True),
     "no_artificial_stress": ({"artificial_stress": False}, {}, True),
-    "wall_as_is": ({"wall_suction": True, "wall_adhesion": True}, {}, True),
+    # the suction and adhesion parts of the wall as is (not its mirrored normal ghost velocity)
+    "wall_suction_adhesion": ({"wall_suction": True, "wall_adhesion": True}, {}, True),
     "shift_cap_1": ({"shift_cap": 1.0}, {}, True),
     "absolute_speed": ({"shift_velocity": "absolute"}, {}, True),
     "end_scheme": ({"time_scheme": "end"}, {}, True),
@@ -114,7 +117,10 @@ def run_pair(
             )
         )
         fields.append((np.asarray(r.T), np.asarray(r.fields["x"]), np.asarray(r.fields["y"])))
-    (T, x0, y0), (_, x1, y1) = fields
+    (T, x0, y0), (T1, x1, y1) = fields
+    if T.shape != T1.shape or not np.allclose(T, T1, rtol=0, atol=1e-9) or x0.shape != x1.shape:
+        raise RuntimeError(f"{name}: the two runs saved at different times or particle counts")
+    # over the real half and its images alike: an image's distance is its particle's
     rms = np.sqrt(np.mean((x0 - x1) ** 2 + (y0 - y1) ** 2, axis=1)) / 4e-4
     return dict(
         variant=name,
@@ -126,7 +132,7 @@ def run_pair(
         dt_b=dt_b,
         t_end=t_end,
         T=[float(t) for t in T],
-        rms_over_dx=[float(v) for v in rms],
+        rms_over_dx=[float(v) if np.isfinite(v) else None for v in rms],
         runs=runs,
         commit=code_version(),
         script_sha256=hashlib.sha256(Path(__file__).read_bytes()).hexdigest()[:16],
@@ -137,7 +143,8 @@ def run_pair(
 def _at(rec: dict, t: float) -> float:
     T = np.asarray(rec["T"])
     i = int(np.argmin(np.abs(T - t)))
-    return rec["rms_over_dx"][i] if abs(T[i] - t) < 1e-6 else float("nan")
+    v = rec["rms_over_dx"][i] if abs(T[i] - t) < 1e-6 else None
+    return float("nan") if v is None else v
 
 
 def report(records: list[dict]) -> str:
@@ -146,9 +153,12 @@ def report(records: list[dict]) -> str:
     lines = [head, "| --- " * (len(REPORT_T) + 4) + "|"]
     for rec in records:
         label = rec["variant"]
+        if "error" in rec:
+            lines.append(f"| {label} | failed: {rec['error']} |")
+            continue
         if rec.get("dt_b", "auto") != "auto":
             label += f" (auto vs {rec['dt_b']}, ε = {rec['eps']:g})"
-        elif rec["eps"] != 1e-9:
+        elif rec["eps"] != 1e-9 or rec.get("seed", 0):
             label += f" (ε = {rec['eps']:g}, seed {rec.get('seed', 0)})"
         cells = [f"{_at(rec, t):.1e}" if np.isfinite(_at(rec, t)) else "" for t in REPORT_T]
         r0, r1 = rec["runs"]
@@ -179,14 +189,26 @@ def main() -> None:
         return
     if not 0 <= args.eps < 0.1 or (args.eps == 0 and args.dt_b == "auto"):
         ap.error(f"--eps must be in (0, 0.1) (units of Δx; 0 only with --dt-b), got {args.eps}")
+    if args.dt_b not in ("auto", "paper"):
+        try:
+            ok = math.isfinite(float(args.dt_b)) and float(args.dt_b) > 0
+        except ValueError:
+            ok = False
+        if not ok:
+            ap.error(f"--dt-b must be auto, paper or a time step > 0 [s], got {args.dt_b!r}")
     for name in args.variants:
-        rec = run_pair(name, args.t_end, args.eps, args.save_every, args.dt_b, args.seed)
-        # two processes may append to the same file: read and write under a lock
+        try:
+            rec = run_pair(name, args.t_end, args.eps, args.save_every, args.dt_b, args.seed)
+        except Exception as exc:  # a detected failure is a result of the variant, not the end
+            rec = dict(variant=name, eps=args.eps, seed=args.seed, dt_b=args.dt_b, error=str(exc))
+        # two processes may append to the same file: read and replace it under a lock
         with open(OUT.with_suffix(".lock"), "w") as lock:
             fcntl.flock(lock, fcntl.LOCK_EX)
             recs = json.loads(OUT.read_text()) if OUT.exists() else []
             recs.append(rec)
-            OUT.write_text(json.dumps(recs, indent=1) + "\n")
+            tmp = OUT.with_suffix(".tmp")
+            tmp.write_text(json.dumps(recs, indent=1, allow_nan=False) + "\n")
+            os.replace(tmp, OUT)
         print(report([rec]).splitlines()[-1], flush=True)
 
 

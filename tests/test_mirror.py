@@ -232,6 +232,20 @@ def test_stored_configuration_without_mirror_key_runs_the_whole_drop():
     assert runfile.options_from(flags, back).solver["mirror_x"] is False
 
 
+def test_stored_configuration_keeps_the_anticlump_form():
+    """`shift_anticlump_form` is stored with the run, and a file from before it (session 20)
+    reads as Lind's form, the one it ran."""
+    from vesph_jax import runfile
+    from vesph_jax.drop_run import RunOptions
+
+    flags, settings = runfile.resolved(RunOptions(solver={"shift_anticlump_form": "excess"}))
+    _, back = runfile.stored_configuration(runfile.to_text(flags, settings), "new.h5")
+    assert runfile.options_from(flags, back).solver["shift_anticlump_form"] == "excess"
+    del settings["shift_anticlump_form"]
+    _, back = runfile.stored_configuration(runfile.to_text(flags, settings), "old.h5")
+    assert runfile.options_from(flags, back).solver["shift_anticlump_form"] == "lind"
+
+
 def test_asymmetric_gravity_and_whole_wall_are_refused():
     import dataclasses
 

@@ -277,3 +277,9 @@ def test_anticlump_excess_form_zero_on_lattice_and_repels_close_pairs():
     np.testing.assert_allclose(got[[44, 45]], ref[[44, 45]], rtol=1e-9)
     # −(shift gradient) of 44 points away from 45 (to −x), of 45 away from 44 (to +x)
     assert -got[44] < 0 < -got[45]
+    # the pair lies along x: no y part, and no other particle is closer than Δx to anyone
+    others = np.setdiff1d(np.arange(n), [44, 45])
+    np.testing.assert_allclose(np.asarray(p1.scy), np.asarray(p1.gcy), rtol=0, atol=1e-12 / DX)
+    np.testing.assert_allclose(got[others], 0.0, rtol=0, atol=1e-12 / DX)
+    with pytest.raises(ValueError, match="shift_anticlump_form must be one of"):
+        SolverConfig(dx=DX, n_fluid=n, box=(0.1, 0.1), shift_anticlump_form="bad")

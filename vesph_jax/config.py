@@ -76,11 +76,17 @@ class SolverConfig:
         shift_anticlump: R of the anti-clumping term of Lind et al. (2012, eq. 11): the shift
             uses Σ_j V_j [1 + R (W_ij/W(Δx))ⁿ] ∇_i W_ij (n = `art_n`) instead of ∇C; 0 is the
             spec's plain ∇C, Lind et al. use R = 0.2 [choice].
-        shift_anticlump_form: "lind" is Lind et al.'s f_ij = (W_ij/W(Δx))ⁿ; "excess" takes
-            max(f_ij − 1, 0), only the pairs closer than Δx [choice, session 20]. On a regular
-            lattice Lind's term adds R × the lattice part of ∇C (f = 1 at the spacing), also
-            its normal part at a free surface; the excess form is exactly zero there and acts
-            on close pairs only (`benchmarks/chaos_source.py`).
+        shift_anticlump_form: the weight f_ij of the anti-clumping term: "lind" is Lind et
+            al.'s (W_ij/W(Δx))ⁿ; "excess" is max((W_ij/W(Δx))ⁿ − 1, 0), which acts on the pairs
+            closer than Δx only [choice, session 20]. On a regular lattice Lind's term does not
+            vanish at a free surface (f = 1 for the axis neighbours, < 1 for the farther ones):
+            it adds to the normal part of ∇C there. The excess form is exactly zero on a
+            regular lattice, edges included (`benchmarks/chaos_source.py`, results README
+            "Session 20"). Its derivative jumps at r = Δx, where the axis pairs of the exact
+            initial lattice sit (and stay while the drop falls rigidly): there
+            `jnp.maximum` takes one side's derivative, which a derivative with respect to
+            the parameters multiplies by the pair's relative displacement, zero in a rigid
+            motion; a derivative with respect to the initial positions gets that one side.
         surface_threshold: ρ*/ρ₀ below which a particle is a surface candidate (paper: 0.97).
         wall_stress: polymer stress on wall particles: "shepard" (extrapolated from the fluid,
             spec §3 [choice]) or "zero".

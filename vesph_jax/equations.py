@@ -409,7 +409,8 @@ class PassOne(NamedTuple):
     gcy: jnp.ndarray
     scx: (
         jnp.ndarray
-    )  # shifting gradient Σ_j V_j [1 + R (W_ij/W(Δx))ⁿ] ∇_i W_ij [1/m] (= ∇C at R = 0)
+    )  # shifting gradient Σ_j V_j [1 + R f_ij] ∇_i W_ij [1/m], f_ij = (W_ij/W(Δx))ⁿ or, in the
+    # excess form, max(f_ij − 1, 0) (`SolverConfig.shift_anticlump_form`); = ∇C at R = 0
     scy: jnp.ndarray
     lxx: jnp.ndarray  # L_i = Σ_j V_j (x_j − x_i) ⊗ ∇_i W_ij = B_i⁻¹
     lxy: jnp.ndarray

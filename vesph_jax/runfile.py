@@ -175,11 +175,13 @@ def stored_configuration(text: str, source: str) -> tuple[dict, dict]:
     `mirror_x` key, and reading it as today's default (the half drop) would run another
     model, so a missing key means `mirror_x = false`. Likewise files written before
     `time_scheme` existed (session 9) ran the first-order step: a missing key means
-    `time_scheme = "end"`.
+    `time_scheme = "end"`, and files written before `shift_anticlump_form` (session 20)
+    ran Lind's form: `"lind"`.
     """
     flags, settings = parse_text(text, source)
     settings.setdefault("mirror_x", False)
     settings.setdefault("time_scheme", "end")
+    settings.setdefault("shift_anticlump_form", "lind")
     return flags, settings
 
 
