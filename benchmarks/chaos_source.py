@@ -4,8 +4,8 @@
     python benchmarks/chaos_source.py --variants wendland_no_anticlump --eps 0 --dt-b paper
     python benchmarks/chaos_source.py --report
 
-The validation case (Re = 5, Wi = 1, β = 0.1, Δx = 4e-4, the drop defaults, float64, the
-automatic Δt) scatters from run to run: 1e-4 Δx of noise on the initial lattice moves d_min
+The validation case (Re = 5, Wi = 1, β = 0.1, Δx = 4e-4 unless `--dx`, the drop defaults,
+float64, the automatic Δt) scatters from run to run: 1e-4 Δx of noise on the initial lattice moves d_min
 by ±1.9 % (95 %, `perturbation_sensitivity.py`), so the issue's "within 0.5 % of the fixed-Δt
 result" can only be judged on ensemble means. This script finds which part of the method
 amplifies the noise. For each variant (a set of `--set` overrides) it runs the exact lattice
@@ -72,7 +72,13 @@ REPORT_T = (1.4, 1.6, 1.8, 2.0, 2.4, 3.0, 4.0, 5.0, 6.0)
 
 
 def run_pair(
-    name: str, t_end: float, eps: float, save_every: float, dt_b: str = "auto", seed: int = 0
+    name: str,
+    t_end: float,
+    eps: float,
+    save_every: float,
+    dt_b: str = "auto",
+    seed: int = 0,
+    dx: float = 4e-4,
 ) -> dict:
     """The exact lattice at the automatic Δt against the lattice perturbed by `eps` at `dt_b`
     ("auto", "paper" or seconds; with another Δt than auto, eps = 0 compares two Δt)."""
@@ -88,7 +94,7 @@ def run_pair(
         with perturbed_lattice(e, seed):
             r = run_drop(
                 RunOptions(
-                    dx=4e-4,
+                    dx=dx,
                     precision="float64",
                     t_end=t_end,
                     save_every=save_every,
@@ -121,7 +127,7 @@ def run_pair(
     if T.shape != T1.shape or not np.allclose(T, T1, rtol=0, atol=1e-9) or x0.shape != x1.shape:
         raise RuntimeError(f"{name}: the two runs saved at different times or particle counts")
     # over the real half and its images alike: an image's distance is its particle's
-    rms = np.sqrt(np.mean((x0 - x1) ** 2 + (y0 - y1) ** 2, axis=1)) / 4e-4
+    rms = np.sqrt(np.mean((x0 - x1) ** 2 + (y0 - y1) ** 2, axis=1)) / dx
     return dict(
         variant=name,
         solver=solver,
@@ -130,6 +136,7 @@ def run_pair(
         eps=eps,
         seed=seed,
         dt_b=dt_b,
+        dx=dx,
         t_end=t_end,
         T=[float(t) for t in T],
         rms_over_dx=[float(v) if np.isfinite(v) else None for v in rms],
@@ -153,6 +160,8 @@ def report(records: list[dict]) -> str:
     lines = [head, "| --- " * (len(REPORT_T) + 4) + "|"]
     for rec in records:
         label = rec["variant"]
+        if rec.get("dx", 4e-4) != 4e-4:
+            label += f", Δx = {rec['dx']:g}"
         if "error" in rec:
             lines.append(f"| {label} | failed: {rec['error']} |")
             continue
@@ -181,6 +190,7 @@ def main() -> None:
         help="Δt of the second run: auto, paper or seconds (with --eps 0: two Δt compared)",
     )
     ap.add_argument("--seed", type=int, default=0, help="seed of the noise")
+    ap.add_argument("--dx", type=float, default=4e-4, help="particle spacing [m]")
     ap.add_argument("--save-every", type=float, default=0.1)
     ap.add_argument("--report", action="store_true", help="print the table of the records")
     args = ap.parse_args()
@@ -198,7 +208,9 @@ def main() -> None:
             ap.error(f"--dt-b must be auto, paper or a time step > 0 [s], got {args.dt_b!r}")
     for name in args.variants:
         try:
-            rec = run_pair(name, args.t_end, args.eps, args.save_every, args.dt_b, args.seed)
+            rec = run_pair(
+                name, args.t_end, args.eps, args.save_every, args.dt_b, args.seed, args.dx
+            )
         except Exception as exc:  # a detected failure is a result of the variant, not the end
             rec = dict(variant=name, eps=args.eps, seed=args.seed, dt_b=args.dt_b, error=str(exc))
         # two processes may append to the same file: read and replace it under a lock
