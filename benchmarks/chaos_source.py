@@ -8,7 +8,7 @@ The validation case (Re = 5, Wi = 1, β = 0.1, Δx = 4e-4 unless `--dx`, the dro
 float64, the automatic Δt) scatters from run to run: 1e-4 Δx of noise on the initial lattice moves d_min
 by ±1.9 % (95 %, `perturbation_sensitivity.py`), so the issue's "within 0.5 % of the fixed-Δt
 result" can only be judged on ensemble means. This script finds which part of the method
-amplifies the noise. For each variant (a set of `--set` overrides) it runs the exact lattice
+amplifies the noise. For each named variant (`VARIANTS`: solver overrides, or shifting off) it runs the exact lattice
 and the lattice perturbed by N(0, (ε Δx)²), ε = 1e-9 by default (`perturbation_sensitivity.py`'s
 noise, `--seed`), and records the RMS distance between the same particles of the two runs at the
 save times, in units of Δx, with each run's d_max, d_min and closest pair. With `--eps 0
@@ -76,7 +76,7 @@ def run_pair(
     t_end: float,
     eps: float,
     save_every: float,
-    dt_b: str = "auto",
+    dt_b: str | float = "auto",
     seed: int = 0,
     dx: float = 4e-4,
 ) -> dict:
@@ -98,7 +98,7 @@ def run_pair(
                     precision="float64",
                     t_end=t_end,
                     save_every=save_every,
-                    dt=dt if dt in ("auto", "paper") else float(dt),
+                    dt=dt,
                     shifting=shifting,
                     solver=dict(solver),
                     scene=dict(scene),
@@ -171,7 +171,6 @@ def report(records: list[dict]) -> str:
             label += f" (ε = {rec['eps']:g}, seed {rec.get('seed', 0)})"
         cells = [f"{_at(rec, t):.1e}" if np.isfinite(_at(rec, t)) else "" for t in REPORT_T]
         r0, r1 = rec["runs"]
-
         for k, fmt in (("d_max", ".4f"), ("d_min", ".4f"), ("min_pair_over_dx", ".3f")):
             a, b = r0.get(k), r1.get(k)
             cells.append("" if a is None or b is None else f"{a:{fmt}} / {b:{fmt}}")
@@ -180,12 +179,15 @@ def report(records: list[dict]) -> str:
 
 
 def main() -> None:
+    from vesph_jax.cli import _dt_arg  # `vesph run --dt`'s parser (auto, paper or seconds)
+
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--variants", nargs="+", choices=sorted(VARIANTS), default=["default"])
     ap.add_argument("--t-end", type=float, default=6.0)
     ap.add_argument("--eps", type=float, default=1e-9, help="noise in units of Δx")
     ap.add_argument(
         "--dt-b",
+        type=_dt_arg,
         default="auto",
         help="Δt of the second run: auto, paper or seconds (with --eps 0: two Δt compared)",
     )
@@ -199,13 +201,8 @@ def main() -> None:
         return
     if not 0 <= args.eps < 0.1 or (args.eps == 0 and args.dt_b == "auto"):
         ap.error(f"--eps must be in (0, 0.1) (units of Δx; 0 only with --dt-b), got {args.eps}")
-    if args.dt_b not in ("auto", "paper"):
-        try:
-            ok = math.isfinite(float(args.dt_b)) and float(args.dt_b) > 0
-        except ValueError:
-            ok = False
-        if not ok:
-            ap.error(f"--dt-b must be auto, paper or a time step > 0 [s], got {args.dt_b!r}")
+    if isinstance(args.dt_b, float) and not (math.isfinite(args.dt_b) and args.dt_b > 0):
+        ap.error(f"--dt-b must be auto, paper or a time step > 0 [s], got {args.dt_b!r}")
     for name in args.variants:
         try:
             rec = run_pair(
