@@ -2,6 +2,7 @@
 
     python benchmarks/chaos_source.py --variants default no_anticlump --t-end 6
     python benchmarks/chaos_source.py --variants wendland_no_anticlump --eps 0 --dt-b paper
+    python benchmarks/chaos_source.py --dt-a 2e-6 --dt-b 2e-6 --t-end 2
     python benchmarks/chaos_source.py --report
 
 The validation case (Re = 5, Wi = 1, β = 0.1, Δx = 4e-4 unless `--dx`, the drop defaults,
@@ -13,7 +14,10 @@ and the lattice perturbed by N(0, (ε Δx)²), ε = 1e-9 by default (`perturbati
 noise, `--seed`), and records the RMS distance between the same particles of the two runs at the
 save times, in units of Δx, with each run's d_max, d_min and closest pair. With `--eps 0
 --dt-b paper` the second run is the exact lattice at the paper's Δt = 1e-6 s instead: the
-distance and the diagnostics of the two then measure the time step's effect alone.
+distance and the diagnostics of the two then measure the time step's effect alone. With
+`--dt-a X --dt-b X` both runs take the time step X: how the growth rate of the distance
+changes with X tells a discrete instability of the step (it weakens as Δt → 0) from the
+chaos of the equations in continuous time (it does not).
 
 A run whose equations are smooth in the positions amplifies ε by a modest factor (the drift
 of the two runs grows like the flow's own strain); a switch or a stiff repulsion that the
@@ -79,9 +83,10 @@ def run_pair(
     dt_b: str | float = "auto",
     seed: int = 0,
     dx: float = 4e-4,
+    dt_a: str | float = "auto",
 ) -> dict:
-    """The exact lattice at the automatic Δt against the lattice perturbed by `eps` at `dt_b`
-    ("auto", "paper" or seconds; with another Δt than auto, eps = 0 compares two Δt)."""
+    """The exact lattice at `dt_a` against the lattice perturbed by `eps` at `dt_b` ("auto",
+    "paper" or seconds; with dt_b ≠ dt_a, eps = 0 compares two Δt)."""
     from drop_convergence import perturbed_lattice
     from perturbation_sensitivity import code_version
 
@@ -89,7 +94,7 @@ def run_pair(
 
     solver, scene, shifting = VARIANTS[name]
     runs, fields = [], []
-    for e, dt in ((0.0, "auto"), (eps, dt_b)):
+    for e, dt in ((0.0, dt_a), (eps, dt_b)):
         t0 = time.perf_counter()
         with perturbed_lattice(e, seed):
             r = run_drop(
@@ -135,6 +140,7 @@ def run_pair(
         shifting=shifting,
         eps=eps,
         seed=seed,
+        dt_a=dt_a,
         dt_b=dt_b,
         dx=dx,
         t_end=t_end,
@@ -154,6 +160,10 @@ def _at(rec: dict, t: float) -> float:
     return float("nan") if v is None else v
 
 
+def _dt_label(dt: str | float) -> str:
+    return dt if isinstance(dt, str) else f"{dt:.4g} s"
+
+
 def report(records: list[dict]) -> str:
     head = "| variant | " + " | ".join(f"T = {t:g}" for t in REPORT_T)
     head += " | d_max | d_min | closest pair (Δx) |"
@@ -165,8 +175,13 @@ def report(records: list[dict]) -> str:
         if "error" in rec:
             lines.append(f"| {label} | failed: {rec['error']} |")
             continue
-        if rec.get("dt_b", "auto") != "auto":
-            label += f" (auto vs {rec['dt_b']}, ε = {rec['eps']:g})"
+        dt_a = rec.get("dt_a", "auto")
+        if rec.get("dt_b", "auto") != dt_a:
+            label += f" ({_dt_label(dt_a)} vs {_dt_label(rec['dt_b'])}, ε = {rec['eps']:g})"
+        elif dt_a != "auto":
+            label += (
+                f" (both at Δt = {_dt_label(dt_a)}, ε = {rec['eps']:g}, seed {rec.get('seed', 0)})"
+            )
         elif rec["eps"] != 1e-9 or rec.get("seed", 0):
             label += f" (ε = {rec['eps']:g}, seed {rec.get('seed', 0)})"
         cells = [f"{_at(rec, t):.1e}" if np.isfinite(_at(rec, t)) else "" for t in REPORT_T]
@@ -191,6 +206,12 @@ def main() -> None:
         default="auto",
         help="Δt of the second run: auto, paper or seconds (with --eps 0: two Δt compared)",
     )
+    ap.add_argument(
+        "--dt-a",
+        type=_dt_arg,
+        default="auto",
+        help="Δt of the first run (the exact lattice): auto, paper or seconds",
+    )
     ap.add_argument("--seed", type=int, default=0, help="seed of the noise")
     ap.add_argument("--dx", type=float, default=4e-4, help="particle spacing [m]")
     ap.add_argument("--save-every", type=float, default=0.1)
@@ -199,17 +220,34 @@ def main() -> None:
     if args.report:
         print(report(json.loads(OUT.read_text()) if OUT.exists() else []))
         return
-    if not 0 <= args.eps < 0.1 or (args.eps == 0 and args.dt_b == "auto"):
-        ap.error(f"--eps must be in (0, 0.1) (units of Δx; 0 only with --dt-b), got {args.eps}")
-    if isinstance(args.dt_b, float) and not (math.isfinite(args.dt_b) and args.dt_b > 0):
-        ap.error(f"--dt-b must be auto, paper or a time step > 0 [s], got {args.dt_b!r}")
+    if not 0 <= args.eps < 0.1 or (args.eps == 0 and args.dt_b == args.dt_a):
+        ap.error(
+            f"--eps must be in (0, 0.1) (units of Δx; 0 only with --dt-b ≠ --dt-a), got {args.eps}"
+        )
+    for flag, v in (("--dt-a", args.dt_a), ("--dt-b", args.dt_b)):
+        if isinstance(v, float) and not (math.isfinite(v) and v > 0):
+            ap.error(f"{flag} must be auto, paper or a time step > 0 [s], got {v!r}")
     for name in args.variants:
         try:
             rec = run_pair(
-                name, args.t_end, args.eps, args.save_every, args.dt_b, args.seed, args.dx
+                name,
+                args.t_end,
+                args.eps,
+                args.save_every,
+                args.dt_b,
+                args.seed,
+                args.dx,
+                args.dt_a,
             )
         except Exception as exc:  # a detected failure is a result of the variant, not the end
-            rec = dict(variant=name, eps=args.eps, seed=args.seed, dt_b=args.dt_b, error=str(exc))
+            rec = dict(
+                variant=name,
+                eps=args.eps,
+                seed=args.seed,
+                dt_a=args.dt_a,
+                dt_b=args.dt_b,
+                error=str(exc),
+            )
         # two processes may append to the same file: read and replace it under a lock
         with open(OUT.with_suffix(".lock"), "w") as lock:
             fcntl.flock(lock, fcntl.LOCK_EX)
