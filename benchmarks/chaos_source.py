@@ -70,6 +70,26 @@ VARIANTS = {
         {},
         True,
     ),
+    # the close-pair repulsion as a force (`SolverConfig.pair_repulsion`) instead of the
+    # shift's anti-clumping term, or beside a weak one
+    "repulsion_1": ({"shift_anticlump": 0.0, "pair_repulsion": 1.0}, {}, True),
+    "repulsion_0.3": ({"shift_anticlump": 0.0, "pair_repulsion": 0.3}, {}, True),
+    "repulsion_1_r0.5": (
+        {"shift_anticlump": 0.0, "pair_repulsion": 1.0, "pair_repulsion_radius": 0.5},
+        {},
+        True,
+    ),
+    "repulsion_0.3_anticlump_0.05": ({"shift_anticlump": 0.05, "pair_repulsion": 0.3}, {}, True),
+    "wendland_repulsion_1_r0.5": (
+        {
+            "kernel": "wendland_c2",
+            "shift_anticlump": 0.0,
+            "pair_repulsion": 1.0,
+            "pair_repulsion_radius": 0.5,
+        },
+        {},
+        True,
+    ),
 }
 #: the times (units of d₀/V) at which the distance is reported (first contact is T ≈ 1.3)
 REPORT_T = (1.4, 1.6, 1.8, 2.0, 2.4, 3.0, 4.0, 5.0, 6.0)

@@ -283,3 +283,51 @@ def test_anticlump_excess_form_zero_on_lattice_and_repels_close_pairs():
     np.testing.assert_allclose(got[others], 0.0, rtol=0, atol=1e-12 / DX)
     with pytest.raises(ValueError, match="shift_anticlump_form must be one of"):
         SolverConfig(dx=DX, n_fluid=n, box=(0.1, 0.1), shift_anticlump_form="bad")
+
+
+def test_pair_repulsion_zero_on_lattice_and_repels_close_pairs():
+    """`pair_repulsion`: the soft-sphere force ε c²/Δx (1 − r/r₀)² along x_i − x_j, r < r₀,
+    adds nothing on a regular lattice (edges included), and on a pair 0.3 Δx apart it adds
+    equal and opposite accelerations that push the two apart, against the formula by hand."""
+    x, y = square_lattice(10, DX)
+    n = x.size
+    prm = fluid_params(rho0=1000.0, c=12.5, dtype=jnp.float64)
+    z = jnp.zeros(n)
+    rho = jnp.full(n, 1000.0)
+    mg = eq.Merged(vx=z, vy=z, rho=rho, p=z, txx=z, txy=z, tyy=z)
+    eps, r0 = 0.5, 0.75
+
+    def accel(xx, yy, rep):
+        cfg = SolverConfig(
+            dx=DX,
+            n_fluid=n,
+            box=(0.1, 0.1),
+            free_surface=False,
+            pair_repulsion=rep,
+            pair_repulsion_radius=r0,
+        )
+        idx = brute_idx(xx, yy, cfg.r_cut * 1.01)
+        pr = eq.pair_geometry(jnp.asarray(xx), jnp.asarray(yy), idx, cfg)
+        p2 = eq.pass_two(pr, mg, None, z, 0.0, prm, cfg, need_gradients=False)
+        return np.asarray(p2.ax - prm.gx), np.asarray(p2.ay - prm.gy)
+
+    ax1, ay1 = accel(x, y, eps)
+    ax0, ay0 = accel(x, y, 0.0)
+    np.testing.assert_allclose(ax1, ax0, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(ay1, ay0, rtol=0, atol=1e-12)
+
+    x2, y2 = x.copy(), y.copy()
+    x2[44] = x2[45] - 0.3 * DX
+    y2[44] = y2[45]
+    ax1, ay1 = accel(x2, y2, eps)
+    ax0, ay0 = accel(x2, y2, 0.0)
+    dax, day = ax1 - ax0, ay1 - ay0
+    want = eps * 12.5**2 / DX * (1.0 - 0.3 / r0) ** 2  # [m/s²], 44 pushed to −x, 45 to +x
+    np.testing.assert_allclose(dax[[44, 45]], [-want, want], rtol=1e-9)
+    others = np.setdiff1d(np.arange(n), [44, 45])
+    np.testing.assert_allclose(dax[others], 0.0, rtol=0, atol=1e-9 * want)
+    np.testing.assert_allclose(day, 0.0, rtol=0, atol=1e-9 * want)
+    for bad, key in ((-0.1, "pair_repulsion"), (1.5, "pair_repulsion_radius")):
+        kw = {key: bad}
+        with pytest.raises(ValueError, match=f"{key} must be in"):
+            SolverConfig(dx=DX, n_fluid=n, box=(0.1, 0.1), **kw)

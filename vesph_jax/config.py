@@ -140,6 +140,15 @@ class SolverConfig:
             restoring force on a disordered particle travels at ~√(p_b/ρ₀), which the
             automatic Δt (`timestep`, acoustic limit with c) does not include: keep
             p_b ≪ ρ₀c² (the channel benchmark's 10 Pa is 1 % of ρ₀c² = 1000 Pa).
+        pair_repulsion: ε of a soft-sphere repulsion between fluid pairs [-]: the acceleration
+            ε c²/Δx (1 − r/r₀)² along x_i − x_j for r < r₀ = `pair_repulsion_radius` Δx, equal
+            and opposite on the two (zero on a regular lattice and at its free surface). An
+            alternative to the shift's anti-clumping term, which moves positions directly and
+            amplifies a perturbation of the lattice by ~10⁶ in the impact
+            (`benchmarks/chaos_source.py`); as a force, the viscosity damps what it stirs up.
+            Not a kernel sum: the cubic spline's W'(r) vanishes as r → 0, so any term through
+            ∇W fades as a pair closes [choice: 0, off].
+        pair_repulsion_radius: r₀/Δx of `pair_repulsion` [choice: 0.75].
         constitutive: "tau" (exponential-Euler update of τ_p, spec §2) or "log" (the
             log-conformation update of Fattal & Kupferman, positive-definite by construction,
             spec §9) [choice].
@@ -219,6 +228,8 @@ class SolverConfig:
     wall_normal_ghost: str = "mirror"
     viscous_eta2: float = 0.01
     background_pressure: float = 0.0
+    pair_repulsion: float = 0.0
+    pair_repulsion_radius: float = 0.75
     wall_slip: bool = False
     wall_slip_length: float = 0.0
     constitutive: str = "tau"
@@ -252,6 +263,15 @@ class SolverConfig:
             raise ValueError(
                 "background_pressure > 0 needs a confined scene (free_surface=False): at a free "
                 f"surface it pushes the fluid out; got {self.background_pressure} Pa"
+            )
+        if not 0 < self.pair_repulsion_radius <= 1:
+            raise ValueError(
+                f"pair_repulsion_radius must be in (0, 1] (units of Δx), got "
+                f"{self.pair_repulsion_radius}"
+            )
+        if not (math.isfinite(self.pair_repulsion) and 0 <= self.pair_repulsion <= 1):
+            raise ValueError(
+                f"pair_repulsion must be in [0, 1] (units of ρ₀c²), got {self.pair_repulsion}"
             )
         check_mirror_options(self.mirror_x, self.neighbour_format, self.periodic_x)
         if self.mirror_x:

@@ -58,6 +58,8 @@ SOLVER_CHOICES = {
     "wall_adhesion": bool,
     "wall_normal_ghost": str,
     "viscous_eta2": float,
+    "pair_repulsion": float,
+    "pair_repulsion_radius": float,
     "wall_slip": bool,
     "wall_slip_length": float,
     "constitutive": str,

@@ -176,12 +176,13 @@ def stored_configuration(text: str, source: str) -> tuple[dict, dict]:
     model, so a missing key means `mirror_x = false`. Likewise files written before
     `time_scheme` existed (session 9) ran the first-order step: a missing key means
     `time_scheme = "end"`, and files written before `shift_anticlump_form` (session 20)
-    ran Lind's form: `"lind"`.
+    ran Lind's form: `"lind"`; files before `pair_repulsion` (session 21) ran without it: 0.
     """
     flags, settings = parse_text(text, source)
     settings.setdefault("mirror_x", False)
     settings.setdefault("time_scheme", "end")
     settings.setdefault("shift_anticlump_form", "lind")
+    settings.setdefault("pair_repulsion", 0.0)
     return flags, settings
 
 
