@@ -79,6 +79,11 @@ VARIANTS = {
         {},
         True,
     ),
+    "repulsion_3_r0.65": (
+        {"shift_anticlump": 0.0, "pair_repulsion": 3.0, "pair_repulsion_radius": 0.65},
+        {},
+        True,
+    ),
     "repulsion_0.3_anticlump_0.05": ({"shift_anticlump": 0.05, "pair_repulsion": 0.3}, {}, True),
     "wendland_repulsion_1_r0.5": (
         {

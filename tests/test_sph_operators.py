@@ -331,3 +331,22 @@ def test_pair_repulsion_zero_on_lattice_and_repels_close_pairs():
         kw = {key: bad}
         with pytest.raises(ValueError, match=f"{key} must be in"):
             SolverConfig(dx=DX, n_fluid=n, box=(0.1, 0.1), **kw)
+
+
+def test_pair_repulsion_time_step_limit():
+    """The automatic Δt includes 1/ω of the repulsion's stiffness, ω² = 2ε c²/(Δx r₀), only
+    when it is on; the drop's run options carry it to `choose_dt`."""
+    from vesph_jax.drop_run import RunOptions, choose_dt
+    from vesph_jax.timestep import stable_dt
+
+    kw = dict(h=1.5 * DX, rho0=1000.0, c=12.5, eta0=4.0, beta=0.1, lam=0.02, g=9.81, v_bound=4.0)
+    _, _, lim = stable_dt(**kw)
+    assert "pair_repulsion" not in lim
+    dt, active, lim = stable_dt(**kw, repulsion=(10.0, 0.5 * DX, DX))
+    assert active == "pair_repulsion"
+    np.testing.assert_allclose(dt, 1.0 / np.sqrt(2 * 10.0 * 12.5**2 / (DX * 0.5 * DX)), rtol=1e-12)
+    opts = RunOptions(solver={"pair_repulsion": 10.0, "pair_repulsion_radius": 0.5})
+    _, info = choose_dt(opts, opts.drop(), 1.5 * opts.dx)
+    assert info["active_limit"] == "pair_repulsion"
+    _, info = choose_dt(RunOptions(), RunOptions().drop(), 1.5 * opts.dx)
+    assert "pair_repulsion" not in info["limits"]

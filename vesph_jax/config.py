@@ -269,9 +269,9 @@ class SolverConfig:
                 f"pair_repulsion_radius must be in (0, 1] (units of Δx), got "
                 f"{self.pair_repulsion_radius}"
             )
-        if not (math.isfinite(self.pair_repulsion) and 0 <= self.pair_repulsion <= 1):
+        if not (math.isfinite(self.pair_repulsion) and 0 <= self.pair_repulsion <= 10):
             raise ValueError(
-                f"pair_repulsion must be in [0, 1] (units of ρ₀c²), got {self.pair_repulsion}"
+                f"pair_repulsion must be in [0, 10] (units of c²/Δx), got {self.pair_repulsion}"
             )
         check_mirror_options(self.mirror_x, self.neighbour_format, self.periodic_x)
         if self.mirror_x:

@@ -258,6 +258,12 @@ def choose_dt(opts: RunOptions, scene: DropImpact, h: float) -> tuple[float, dic
 
     eta0, lam = scene.eta0, scene.lam
     v_bound = opts.v_bound_factor * scene.impact_speed
+    solver = {**DROP_SOLVER_DEFAULTS, **opts.solver}
+    eps = float(solver.get("pair_repulsion", 0.0))
+    from .config import SolverConfig
+
+    r0_default = SolverConfig.__dataclass_fields__["pair_repulsion_radius"].default
+    r0 = float(solver.get("pair_repulsion_radius", r0_default)) * scene.dx
     dt_lim, active, limits = stable_dt(
         h=h,
         rho0=scene.rho0,
@@ -267,6 +273,7 @@ def choose_dt(opts: RunOptions, scene: DropImpact, h: float) -> tuple[float, dic
         lam=lam,
         g=scene.g,
         v_bound=v_bound,
+        repulsion=(eps, r0, scene.dx),
     )
     info = {"limits": limits, "active_limit": active, "v_bound": v_bound, "policy": str(opts.dt)}
     if opts.dt == "auto":

@@ -8,6 +8,8 @@ Coefficients from Morris et al. (1997) and Adami et al. (2012):
              viscous treatment of the polymer)
 * body force 0.25 √(h / |g|)
 * relaxation 0.1 λ₁ is not needed: the relaxation is integrated exactly (exponential Euler).
+* pair repulsion 1/ω, ω² = 2ε c²/(Δx r₀) the largest stiffness of `SolverConfig.pair_repulsion`
+             (half the leap-frog bound ωΔt < 2); only where that option is on.
 
 Δt is computed on the host from concrete parameters and an a-priori velocity bound |v|max (the run
 checks the bound and records a warning when it is exceeded).
@@ -20,8 +22,11 @@ import math
 import numpy as np
 
 
-def stability_limits(*, h, rho0, c, eta0, beta, lam, g, v_bound) -> dict[str, float]:
-    """The individual limits [s]; `inf` where a mechanism is absent."""
+def stability_limits(
+    *, h, rho0, c, eta0, beta, lam, g, v_bound, repulsion=(0.0, 0.0, 0.0)
+) -> dict[str, float]:
+    """The individual limits [s]; `inf` where a mechanism is absent. `repulsion` is
+    (ε, r₀ [m], Δx [m]) of `SolverConfig.pair_repulsion` (ε = 0: off)."""
     eta_s = beta * eta0
     eta_p = (1.0 - beta) * eta0
     lim = {"acoustic": 0.25 * h / (c + v_bound)}
@@ -33,6 +38,9 @@ def stability_limits(*, h, rho0, c, eta0, beta, lam, g, v_bound) -> dict[str, fl
         lim["polymer"] = math.inf
     g = abs(g)
     lim["body_force"] = 0.25 * math.sqrt(h / g) if g > 0 else math.inf
+    eps, r0, dx = repulsion
+    if eps > 0:
+        lim["pair_repulsion"] = 1.0 / math.sqrt(2.0 * eps * c * c / (dx * r0))
     return lim
 
 
