@@ -144,10 +144,12 @@ class SolverConfig:
             ε c²/Δx (1 − r/r₀)² along x_i − x_j for r < r₀ = `pair_repulsion_radius` Δx, equal
             and opposite on the two (zero on a regular lattice and at its free surface). An
             alternative to the shift's anti-clumping term, which moves positions directly and
-            amplifies a perturbation of the lattice by ~10⁶ in the impact
-            (`benchmarks/chaos_source.py`); as a force, the viscosity damps what it stirs up.
-            Not a kernel sum: the cubic spline's W'(r) vanishes as r → 0, so any term through
-            ∇W fades as a pair closes [choice: 0, off].
+            amplifies a 1e-9 Δx perturbation of the drop's lattice by ~10⁷ by T = 6
+            (`benchmarks/chaos_source.py`). As a force it amplifies it by ~10⁵, but under
+            1e-4 Δx of noise the runs part as far and d_min scatters as much as the default's,
+            so it is not a fix (benchmarks/results/README.md, session 21). Not a kernel sum:
+            the cubic spline's W'(r) vanishes as r → 0, so any term through ∇W fades as a pair
+            closes. Its stiffness enters the automatic Δt (`timestep`) [choice: 0, off].
         pair_repulsion_radius: r₀/Δx of `pair_repulsion` [choice: 0.75].
         constitutive: "tau" (exponential-Euler update of τ_p, spec §2) or "log" (the
             log-conformation update of Fattal & Kupferman, positive-definite by construction,

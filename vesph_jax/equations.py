@@ -681,11 +681,10 @@ def pass_two(
     axy = _odd(sxy, i, pr.mi) + _odd(sxy, j, pr.mj)
     ayy = syy[i] + syy[j]
     if cfg.artificial_stress:
+        rxx, rxy, ryy = per_particle[3:6]
         wdx = kernel_w(cfg.kernel)(jnp.asarray(cfg.dx, pr.w.dtype), cfg.h)
         q = pr.w / wdx
         fn = q * q * q * q if cfg.art_n == 4.0 else q**cfg.art_n
-    if cfg.artificial_stress:
-        rxx, rxy, ryy = per_particle[3:6]
         axx = axx + fn * (rxx[i] + rxx[j])
         axy = axy + fn * (_odd(rxy, i, pr.mi) + _odd(rxy, j, pr.mj))
         ayy = ayy + fn * (ryy[i] + ryy[j])
@@ -718,9 +717,10 @@ def pass_two(
         # a soft-sphere repulsion ε c²/Δx (1 − r/r₀)² along x_i − x_j between fluid pairs closer
         # than r₀ (`SolverConfig.pair_repulsion`). Not through ∇W: the cubic spline's W'(r) → 0
         # as r → 0, so a pressure-like pair term fades as the pair closes (the pairing
-        # instability); this one grows. Zero on a regular lattice and its free surface.
+        # instability); this one grows. Zero on a regular lattice and its free surface. A
+        # valid pair has r > 0 (`pair_geometry`), so 1/r is finite.
         r0 = cfg.pair_repulsion_radius * cfg.dx
-        close = pr.fj & (pr.r < r0)
+        close = pr.valid & pr.fj & (pr.r < r0)
         inv_r = jnp.where(close, 1.0 / jnp.where(close, pr.r, 1.0), 0.0)
         mag = (cfg.pair_repulsion / (cfg.dx * m)) * prm.c * prm.c * jnp.square(1.0 - pr.r / r0)
         mag = jnp.where(close, mag, 0.0) * inv_r
