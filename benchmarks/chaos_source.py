@@ -30,11 +30,9 @@ Appends one record per variant to `benchmarks/results/chaos_source.json`.
 from __future__ import annotations
 
 import argparse
-import fcntl
 import hashlib
 import json
 import math
-import os
 import sys
 import time
 from pathlib import Path
@@ -43,6 +41,7 @@ import numpy as np
 
 OUT = Path(__file__).resolve().parent / "results" / "chaos_source.json"
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from records import append_record  # noqa: E402
 
 #: the variants: name -> (solver overrides, scene overrides, shifting on)
 VARIANTS = {
@@ -273,14 +272,7 @@ def main() -> None:
                 dt_b=args.dt_b,
                 error=str(exc),
             )
-        # two processes may append to the same file: read and replace it under a lock
-        with open(OUT.with_suffix(".lock"), "w") as lock:
-            fcntl.flock(lock, fcntl.LOCK_EX)
-            recs = json.loads(OUT.read_text()) if OUT.exists() else []
-            recs.append(rec)
-            tmp = OUT.with_suffix(".tmp")
-            tmp.write_text(json.dumps(recs, indent=1, allow_nan=False) + "\n")
-            os.replace(tmp, OUT)
+        append_record(OUT, rec)  # two processes may append to the same file
         print(report([rec]).splitlines()[-1], flush=True)
 
 

@@ -246,6 +246,24 @@ def test_stored_configuration_keeps_the_anticlump_form():
     assert runfile.options_from(flags, back).solver["shift_anticlump_form"] == "lind"
 
 
+def test_stored_configuration_keeps_the_session_21_choices():
+    """`pair_repulsion` and `shift_speed_time` are stored with the run; a file from before them
+    reads as the run it was: no repulsion, the end-of-step shift speed."""
+    from vesph_jax import runfile
+    from vesph_jax.drop_run import RunOptions
+
+    new = {"pair_repulsion": 3.0, "shift_speed_time": "midpoint"}
+    flags, settings = runfile.resolved(RunOptions(solver=dict(new)))
+    _, back = runfile.stored_configuration(runfile.to_text(flags, settings), "new.h5")
+    solver = runfile.options_from(flags, back).solver
+    assert {k: solver[k] for k in new} == new
+    for k in new:
+        del settings[k]
+    _, back = runfile.stored_configuration(runfile.to_text(flags, settings), "old.h5")
+    solver = runfile.options_from(flags, back).solver
+    assert solver["pair_repulsion"] == 0.0 and solver["shift_speed_time"] == "end"
+
+
 def test_asymmetric_gravity_and_whole_wall_are_refused():
     import dataclasses
 

@@ -145,3 +145,48 @@ def test_update_positions_take_the_farther_of_midpoint_and_end():
     got = np.asarray(integrator.update_positions(st2, ref2, mir, dt))[:, 0] - 5.0
     want = np.array([0.4, 1.1, 2.0, 3.0])
     np.testing.assert_allclose(got, np.concatenate([want, -want]), atol=1e-12)
+
+
+@pytest.fixture(scope="module")
+def shifted_fall_errors():
+    """RMS position errors of the shifted validation drop at Δx = 8e-4 after 0.4 d₀/V of free
+    fall, at Δt = Δt_auto/f (f = 1, 2, 4) against f = 16, per `shift_speed_time`."""
+    from vesph_jax.drop_run import RunOptions, run_drop
+
+    dt_auto = 1.7094017094e-5  # the automatic Δt at Δx = 8e-4 (acoustic limit)
+    out = {}
+    for sp in ("end", "midpoint"):
+        fields = {}
+        for f in (1, 2, 4, 16):
+            opts = RunOptions(
+                dx=8e-4,
+                precision="float64",
+                t_end=0.4,
+                save_every=0.4,
+                dt=dt_auto / f,
+                solver={"shift_speed_time": sp},
+            )
+            r = run_drop(opts)
+            fields[f] = {k: np.asarray(r.fields[k][-1]) for k in ("x", "y")}
+        out[sp] = {
+            f: {k: float(np.sqrt(np.mean((fields[f][k] - fields[16][k]) ** 2))) for k in "xy"}
+            for f in (1, 2, 4)
+        }
+    return out
+
+
+@pytest.mark.parametrize("speed_time", ["end", "midpoint"])
+def test_shift_speed_time_sets_the_order_of_the_positions(shifted_fall_errors, speed_time):
+    """The shift moves a particle by Δt times a speed: taken at v^{n+1} (the default, "end")
+    that is a first-order error in the positions, taken at the drift's v^{n+½} ("midpoint") the
+    step stays second order where the shift is smooth (the falling drop: no contact, no flag
+    changes). Measured ratios: end 2.27 / 2.38 (x), midpoint 4.05 / 4.19 (session 21)."""
+    err = shifted_fall_errors[speed_time]
+    for k in "xy":
+        r1, r2 = err[1][k] / err[2][k], err[2][k] / err[4][k]
+        if speed_time == "midpoint":
+            assert r1 > 3.5 and r2 > 3.5, (k, r1, r2)
+        else:
+            assert 1.8 < r1 < 2.9 and 1.8 < r2 < 2.9, (k, r1, r2)
+    if speed_time == "midpoint":
+        assert err[1]["x"] < 0.7 * shifted_fall_errors["end"][1]["x"]

@@ -18,6 +18,7 @@ NEIGHBOUR_FORMAT = ("dense", "ordered_sparse")
 TIME_SCHEME = ("midpoint", "end")
 KERNEL = ("cubic", "wendland_c2")
 ANTICLUMP_FORM = ("lind", "excess")
+SHIFT_SPEED_TIME = ("end", "midpoint")
 #: Allowed values of the string-valued choices (checked here and, before any compute, by the CLI).
 CHOICE_VALUES = {
     "shift_velocity": SHIFT_VELOCITY,
@@ -29,6 +30,7 @@ CHOICE_VALUES = {
     "time_scheme": TIME_SCHEME,
     "kernel": KERNEL,
     "shift_anticlump_form": ANTICLUMP_FORM,
+    "shift_speed_time": SHIFT_SPEED_TIME,
 }
 
 
@@ -87,6 +89,13 @@ class SolverConfig:
             `jnp.maximum` takes one side's derivative, which a derivative with respect to
             the parameters multiplies by the pair's relative displacement, zero in a rigid
             motion; a derivative with respect to the initial positions gets that one side.
+        shift_speed_time: the velocity in the shift's |v| (or |v − v̄|): "end" is v^{n+1}, after
+            the closing kick (sessions 1–20); "midpoint" is the drift's v^{n+½}. The shift
+            moves a particle by Δt times a speed, so a speed taken at the step's end makes its
+            position error first order in Δt (a shifted validation drop in free fall: position
+            error ratios 2.2 / 2.3 / 3.3 per halving against a 5e-7 s run, which is 4.0 / 4.1 /
+            5.8 with "midpoint" or with shifting off, benchmarks/results/README.md session 21)
+            [choice: "end", the committed results'].
         surface_threshold: ρ*/ρ₀ below which a particle is a surface candidate (paper: 0.97).
         wall_stress: polymer stress on wall particles: "shepard" (extrapolated from the fluid,
             spec §3 [choice]) or "zero".
@@ -212,6 +221,7 @@ class SolverConfig:
     shift_cap: float = 0.1
     shift_anticlump: float = 0.0
     shift_anticlump_form: str = "lind"
+    shift_speed_time: str = "end"
     surface_threshold: float = 0.97
     wall_stress: str = "shepard"
     artificial_stress: bool = False

@@ -41,6 +41,7 @@ SOLVER_CHOICES = {
     "shift_cap": float,
     "shift_anticlump": float,
     "shift_anticlump_form": str,
+    "shift_speed_time": str,
     "surface_threshold": float,
     "wall_stress": str,
     "artificial_stress": bool,

@@ -295,18 +295,25 @@ def _safe_norm(ax, ay):
     return jnp.where(pos, jnp.sqrt(jnp.where(pos, s2, 1.0)), 0.0)
 
 
-def shift(st: ParticleState, rates: Rates, prm: FluidParams, cfg: SolverConfig, dt, fluid):
+def shift(
+    st: ParticleState, rates: Rates, prm: FluidParams, cfg: SolverConfig, dt, fluid, v_half=None
+):
     """Particle shifting (Lind et al. 2012) with free-surface treatment and Taylor correction.
 
     δr = −A h |v| Δt ∇C (interior), −A h |v| Δt (I − n⊗n) ∇C at the surface and in the band,
     |δr| ≤ shift_cap Δx; then φ ← φ + δr·∇φ for v, ρ, τ (spec §4). ∇C and n are this step's
     pass 1's (at x^{n+½} with `time_scheme="midpoint"`, at x^{n+1} with "end"); |v| is
-    |v^{n+1}|, |v^{n+1} − v̄| or its maximum over the fluid (`shift_velocity`). ∇v is the pass-1
+    |v|, |v − v̄| or its maximum over the fluid (`shift_velocity`), of v = v^{n+1} or, with
+    `shift_speed_time="midpoint"`, of `v_half` = v^{n+½} (`SolverConfig.shift_speed_time`). ∇v is the pass-1
     velocity gradient k (of v^{n+½}, B-corrected when `gradient_correction` is on); ∇ρ and ∇τ are
     the uncorrected pass-2 sums of ρ^{n+1} and τ^{n+1}.
     """
     p1, p2 = rates.p1, rates.p2
     vx, vy = st.vx, st.vy
+    if cfg.shift_speed_time == "midpoint":
+        if v_half is None:
+            raise ValueError('shift_speed_time="midpoint" needs the step\'s v^{n+½} (v_half)')
+        vx, vy = v_half
     if cfg.shift_velocity in ("relative", "relative_max"):
         nf = cfg.n_fluid
         # the mean over the represented system: with mirror images the mean v_x is 0
@@ -350,8 +357,8 @@ def shift(st: ParticleState, rates: Rates, prm: FluidParams, cfg: SolverConfig, 
         y=y,
         xc=xc,
         yc=yc,
-        vx=vx + p1.kxx * dxs + p1.kxy * dys,
-        vy=vy + p1.kyx * dxs + p1.kyy * dys,
+        vx=st.vx + p1.kxx * dxs + p1.kxy * dys,
+        vy=st.vy + p1.kyx * dxs + p1.kyy * dys,
         rho=st.rho + p2.grho_x * dxs + p2.grho_y * dys,
         txx=jnp.where(keep, txx, st.txx),
         txy=jnp.where(keep, txy, st.txy),
@@ -426,6 +433,7 @@ def advance(st: ParticleState, s: ParticleState, idx, prm: FluidParams, cfg: Sol
     fluid = jnp.arange(st.n) < cfg.n_fluid
     hdt = 0.5 * dt
     rates = evaluate(s, idx, prm, cfg, dt)
+    v_half = (s.vx, s.vy)  # the drift's v^{n+½}, for `shift_speed_time="midpoint"`
     p2 = rates.p2
     txx, txy, tyy = rates.tau
     t, tc = compensated_add(st.t, st.tc, dt)
@@ -446,7 +454,7 @@ def advance(st: ParticleState, s: ParticleState, idx, prm: FluidParams, cfg: Sol
         step=st.step + 1,
     )
     if cfg.shifting:
-        s = shift(s, rates, prm, cfg, dt, fluid)
+        s = shift(s, rates, prm, cfg, dt, fluid, v_half)
         s = _wrap(s, cfg)
     return s, rates
 
