@@ -228,7 +228,8 @@ def main() -> None:
         "--dt-b",
         type=_dt_arg,
         default="auto",
-        help="Δt of the second run: auto, paper or seconds (with --eps 0: two Δt compared)",
+        help="Δt of the second run: auto, paper or seconds (with --eps 0 and --dt-b ≠ --dt-a: "
+        "two Δt compared)",
     )
     ap.add_argument(
         "--dt-a",

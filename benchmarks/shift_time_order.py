@@ -107,6 +107,9 @@ def report(records: list[dict], times=(0.4, 0.8, 1.2, 1.3, 1.4)) -> str:
         "| --- | --- | " + "--- | " * len(times),
     ]
     for rec in records:
+        if "error" in rec:
+            lines.append(f"| {rec['variant']} | failed: {rec['error']} |")
+            continue
         T = np.asarray(rec["T"])
         idx = [int(np.argmin(np.abs(T - t))) for t in times]
         prev = None
@@ -133,7 +136,13 @@ def main() -> None:
     if not 0 < args.t_end <= 6:
         ap.error(f"--t-end must be in (0, 6] (units of d₀/V), got {args.t_end}")
     for name in args.variants:
-        rec = run_variant(name, args.t_end)
+        try:
+            rec = run_variant(name, args.t_end)
+        except Exception as exc:  # a detected failure is a result of the variant, not the end
+            rec = dict(variant=name, t_end=args.t_end, error=str(exc))
+            append_record(OUT, rec)
+            print(f"{name}: failed: {exc}", flush=True)
+            continue
         append_record(OUT, rec)
         print(report([rec]), flush=True)
 

@@ -169,6 +169,7 @@ def _touching_states(**options):
         dict(wall_normal_ghost="unilateral", artificial_stress=True, artificial_viscosity=0.1),
         dict(wall_normal_ghost="free", wall_slip=True, wall_adhesion=False, wall_suction=False),
         dict(constitutive="log", shift_velocity="relative", shift_anticlump=0.2),
+        dict(shift_velocity="relative", shift_speed_time="midpoint"),
     ],
 )
 def test_half_rates_equal_whole_rates(options):
@@ -189,7 +190,9 @@ def test_half_rates_equal_whole_rates(options):
 
         def f(s, idx, cfg=cfg, fl=fl):
             r = it.evaluate(s, idx, prm, cfg, dt)
-            s2 = it.shift(s, r, prm, cfg, dt, fl)
+            # half the state's velocity stands in for v^{n+½} (used by shift_speed_time="midpoint",
+            # so that the midpoint case differs from the end case)
+            s2 = it.shift(s, r, prm, cfg, dt, fl, (0.5 * s.vx, 0.5 * s.vy))
             return dict(
                 drho=r.p1.drho,
                 ax=r.p2.ax,

@@ -334,7 +334,7 @@ def test_pair_repulsion_zero_on_lattice_and_repels_close_pairs():
 
 
 def test_pair_repulsion_time_step_limit():
-    """The automatic Δt includes 1/ω of the repulsion's stiffness, ω² = 2ε c²/(Δx r₀), only
+    """The automatic Δt includes 1/ω of an isolated close pair, ω² = 4ε c²/(Δx r₀), only
     when it is on; the drop's run options carry it to `choose_dt`."""
     from vesph_jax.drop_run import RunOptions, choose_dt
     from vesph_jax.timestep import stable_dt
@@ -344,7 +344,7 @@ def test_pair_repulsion_time_step_limit():
     assert "pair_repulsion" not in lim
     dt, active, lim = stable_dt(**kw, repulsion=(10.0, 0.5 * DX, DX))
     assert active == "pair_repulsion"
-    np.testing.assert_allclose(dt, 1.0 / np.sqrt(2 * 10.0 * 12.5**2 / (DX * 0.5 * DX)), rtol=1e-12)
+    np.testing.assert_allclose(dt, 1.0 / np.sqrt(4 * 10.0 * 12.5**2 / (DX * 0.5 * DX)), rtol=1e-12)
     opts = RunOptions(solver={"pair_repulsion": 10.0, "pair_repulsion_radius": 0.5})
     _, info = choose_dt(opts, opts.drop(), 1.5 * opts.dx)
     assert info["active_limit"] == "pair_repulsion"

@@ -92,10 +92,12 @@ class SolverConfig:
         shift_speed_time: the velocity in the shift's |v| (or |v − v̄|): "end" is v^{n+1}, after
             the closing kick (sessions 1–20); "midpoint" is the drift's v^{n+½}. The shift
             moves a particle by Δt times a speed, so a speed taken at the step's end makes its
-            position error first order in Δt (a shifted validation drop in free fall: position
-            error ratios 2.2 / 2.3 / 3.3 per halving against a 5e-7 s run, which is 4.0 / 4.1 /
-            5.8 with "midpoint" or with shifting off, benchmarks/results/README.md session 21)
-            [choice: "end", the committed results'].
+            position error first order in Δt (a shifted validation drop in free fall, Δt_auto,
+            /2, /4 and 1e-6 s against 5e-7 s: error ratios 2.2 / 2.3 / 3.3, those of order 1;
+            4.0 / 4.1 / 5.8, order 2, with "midpoint" or with shifting off;
+            `benchmarks/shift_time_order.py`, results README session 21). Second order needs
+            `time_scheme="midpoint"` too ("end" takes ∇C at x^{n+1}) [choice: "end", the
+            committed results'].
         surface_threshold: ρ*/ρ₀ below which a particle is a surface candidate (paper: 0.97).
         wall_stress: polymer stress on wall particles: "shepard" (extrapolated from the fluid,
             spec §3 [choice]) or "zero".
@@ -158,7 +160,8 @@ class SolverConfig:
             1e-4 Δx of noise the runs part as far and d_min scatters as much as the default's,
             so it is not a fix (benchmarks/results/README.md, session 21). Not a kernel sum:
             the cubic spline's W'(r) vanishes as r → 0, so any term through ∇W fades as a pair
-            closes. Its stiffness enters the automatic Δt (`timestep`) [choice: 0, off].
+            closes. Its stiffness enters the drop's automatic Δt (`drop_run.choose_dt`,
+            `timestep`) [choice: 0, off].
         pair_repulsion_radius: r₀/Δx of `pair_repulsion` [choice: 0.75].
         constitutive: "tau" (exponential-Euler update of τ_p, spec §2) or "log" (the
             log-conformation update of Fattal & Kupferman, positive-definite by construction,
@@ -283,7 +286,8 @@ class SolverConfig:
             )
         if not (math.isfinite(self.pair_repulsion) and 0 <= self.pair_repulsion <= 10):
             raise ValueError(
-                f"pair_repulsion must be in [0, 10] (units of c²/Δx), got {self.pair_repulsion}"
+                f"pair_repulsion must be in [0, 10] (dimensionless: the acceleration at r = 0 in "
+                f"units of c²/Δx), got {self.pair_repulsion}"
             )
         check_mirror_options(self.mirror_x, self.neighbour_format, self.periodic_x)
         if self.mirror_x:

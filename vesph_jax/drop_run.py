@@ -263,8 +263,7 @@ def choose_dt(opts: RunOptions, scene: DropImpact, h: float) -> tuple[float, dic
     eps = float(solver.get("pair_repulsion", 0.0))
     from .config import SolverConfig
 
-    r0_default = SolverConfig.__dataclass_fields__["pair_repulsion_radius"].default
-    r0 = float(solver.get("pair_repulsion_radius", r0_default)) * scene.dx
+    r0 = float(solver.get("pair_repulsion_radius", SolverConfig.pair_repulsion_radius)) * scene.dx
     dt_lim, active, limits = stable_dt(
         h=h,
         rho0=scene.rho0,

@@ -304,9 +304,9 @@ def shift(
     |δr| ≤ shift_cap Δx; then φ ← φ + δr·∇φ for v, ρ, τ (spec §4). ∇C and n are this step's
     pass 1's (at x^{n+½} with `time_scheme="midpoint"`, at x^{n+1} with "end"); |v| is
     |v|, |v − v̄| or its maximum over the fluid (`shift_velocity`), of v = v^{n+1} or, with
-    `shift_speed_time="midpoint"`, of `v_half` = v^{n+½} (`SolverConfig.shift_speed_time`). ∇v is the pass-1
-    velocity gradient k (of v^{n+½}, B-corrected when `gradient_correction` is on); ∇ρ and ∇τ are
-    the uncorrected pass-2 sums of ρ^{n+1} and τ^{n+1}.
+    `shift_speed_time="midpoint"`, of `v_half` = v^{n+½} (`SolverConfig.shift_speed_time`).
+    ∇v is the pass-1 velocity gradient k (of v^{n+½}, B-corrected when `gradient_correction` is
+    on); ∇ρ and ∇τ are the uncorrected pass-2 sums of ρ^{n+1} and τ^{n+1}.
     """
     p1, p2 = rates.p1, rates.p2
     vx, vy = st.vx, st.vy

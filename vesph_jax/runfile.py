@@ -176,8 +176,8 @@ def stored_configuration(text: str, source: str) -> tuple[dict, dict]:
     model, so a missing key means `mirror_x = false`. Likewise files written before
     `time_scheme` existed (session 9) ran the first-order step: a missing key means
     `time_scheme = "end"`, and files written before `shift_anticlump_form` (session 20)
-    ran Lind's form: `"lind"`; files before `pair_repulsion` and `shift_speed_time` (session 21) ran without the
-    first and with the end-of-step speed: 0 and `"end"`.
+    ran Lind's form: `"lind"`; files before `pair_repulsion` and `shift_speed_time`
+    (session 21) ran without the first and with the end-of-step speed: 0 and `"end"`.
     """
     flags, settings = parse_text(text, source)
     settings.setdefault("mirror_x", False)

@@ -8,8 +8,10 @@ Coefficients from Morris et al. (1997) and Adami et al. (2012):
              viscous treatment of the polymer)
 * body force 0.25 √(h / |g|)
 * relaxation 0.1 λ₁ is not needed: the relaxation is integrated exactly (exponential Euler).
-* pair repulsion 1/ω, ω² = 2ε c²/(Δx r₀) the largest stiffness of `SolverConfig.pair_repulsion`
-             (half the leap-frog bound ωΔt < 2); only where that option is on.
+* pair repulsion 1/ω, ω² = 4ε c²/(Δx r₀): the separation of an isolated close pair (both
+             particles move) oscillates at ω, so ωΔt = 1 is half the leap-frog bound ωΔt < 2
+             (a line of three close particles has a mode at √3/√2 of it); only where
+             `SolverConfig.pair_repulsion` is on, and only in the drop's `choose_dt`.
 
 Δt is computed on the host from concrete parameters and an a-priori velocity bound |v|max (the run
 checks the bound and records a warning when it is exceeded).
@@ -40,7 +42,7 @@ def stability_limits(
     lim["body_force"] = 0.25 * math.sqrt(h / g) if g > 0 else math.inf
     eps, r0, dx = repulsion
     if eps > 0:
-        lim["pair_repulsion"] = 1.0 / math.sqrt(2.0 * eps * c * c / (dx * r0))
+        lim["pair_repulsion"] = 1.0 / math.sqrt(4.0 * eps * c * c / (dx * r0))
     return lim
 
 
