@@ -21,6 +21,11 @@ BAD = [
     (["--set", "shift_bnd=1"], "shift_band"),
     (["--set", "wall_continuity=sideways"], "wall_continuity"),
     (["--out", "/nonexistent-dir/x.h5"], "/nonexistent-dir"),
+    (["--set", "viscous_eta2=-1"], "viscous_eta2 must be >= 0"),
+    (["--set", "wall_slip_length=-1"], "wall_slip_length must be"),
+    (["--set", "pair_repulsion=20"], "pair_repulsion must be in [0, 10]"),
+    (["--set", "pair_repulsion_radius=0"], "pair_repulsion_radius must be in (0, 1]"),
+    (["--set", "shift_speed_time=start"], "shift_speed_time must be one of"),
 ]
 
 

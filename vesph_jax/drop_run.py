@@ -166,6 +166,11 @@ class RunOptions:
                 raise ValueError(f"{key} must be one of {allowed}, got {self.solver[key]!r}")
         solver = {**DROP_SOLVER_DEFAULTS, **self.solver}  # mirror_x is on by default here
         check_mirror_options(solver["mirror_x"], solver.get("neighbour_format", "dense"))
+        from .config import SolverConfig
+
+        # the config's own range checks (viscous_eta2, wall_slip_length, pair_repulsion, …)
+        # before any compute, on a stand-in of the scene's geometry (symmetric box for mirror_x)
+        SolverConfig(dx=self.dx, n_fluid=1, box=(1.0, 1.0), origin=(-0.5, 0.0), **solver)
 
 
 #: Solver defaults of the drop scene that differ from `SolverConfig`'s.
