@@ -69,6 +69,8 @@ VARIANTS = {
         {},
         True,
     ),
+    # the shift's speed at the step's midpoint v^{n+½} (`SolverConfig.shift_speed_time`)
+    "midpoint_speed": ({"shift_speed_time": "midpoint"}, {}, True),
     # the close-pair repulsion as a force (`SolverConfig.pair_repulsion`) instead of the
     # shift's anti-clumping term, or beside a weak one
     "repulsion_1": ({"shift_anticlump": 0.0, "pair_repulsion": 1.0}, {}, True),
