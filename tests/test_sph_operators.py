@@ -41,6 +41,14 @@ def brute_idx(x, y, rc):
     return jnp.asarray(pairs.T.astype(np.int32))
 
 
+def lattice_pairs(xx, yy, **cfg_kw):
+    """(pairs, config) of the brute-force list of (xx, yy): a SolverConfig at DX on a 0.1 m box
+    with the given choices, pairs a little beyond 2h."""
+    cfg = SolverConfig(dx=DX, n_fluid=len(xx), box=(0.1, 0.1), **cfg_kw)
+    idx = brute_idx(xx, yy, cfg.r_cut * 1.01)
+    return eq.pair_geometry(jnp.asarray(xx), jnp.asarray(yy), idx, cfg), cfg
+
+
 @pytest.fixture(scope="module")
 def patch():
     x, y = square_lattice(NSIDE, DX)
@@ -237,15 +245,7 @@ def test_anticlump_excess_form_zero_on_lattice_and_repels_close_pairs():
     r_anti = 0.2
 
     def sums(xx, yy, form):
-        cfg = SolverConfig(
-            dx=DX,
-            n_fluid=n,
-            box=(0.1, 0.1),
-            shift_anticlump=r_anti,
-            shift_anticlump_form=form,
-        )
-        idx = brute_idx(xx, yy, cfg.r_cut * 1.01)
-        pr = eq.pair_geometry(jnp.asarray(xx), jnp.asarray(yy), idx, cfg)
+        pr, cfg = lattice_pairs(xx, yy, shift_anticlump=r_anti, shift_anticlump_form=form)
         return eq.pass_one(pr, z, z, rho, prm, cfg, detection=True), cfg
 
     p1, _ = sums(x, y, "excess")
@@ -298,16 +298,9 @@ def test_pair_repulsion_zero_on_lattice_and_repels_close_pairs():
     eps, r0 = 0.5, 0.75
 
     def accel(xx, yy, rep):
-        cfg = SolverConfig(
-            dx=DX,
-            n_fluid=n,
-            box=(0.1, 0.1),
-            free_surface=False,
-            pair_repulsion=rep,
-            pair_repulsion_radius=r0,
+        pr, cfg = lattice_pairs(
+            xx, yy, free_surface=False, pair_repulsion=rep, pair_repulsion_radius=r0
         )
-        idx = brute_idx(xx, yy, cfg.r_cut * 1.01)
-        pr = eq.pair_geometry(jnp.asarray(xx), jnp.asarray(yy), idx, cfg)
         p2 = eq.pass_two(pr, mg, None, z, 0.0, prm, cfg, need_gradients=False)
         return np.asarray(p2.ax - prm.gx), np.asarray(p2.ay - prm.gy)
 

@@ -159,17 +159,12 @@ class RunOptions:
             raise ValueError(
                 f"dt must be 'auto', 'paper' or a finite number of seconds > 0, got {self.dt!r}"
             )
-        from .config import CHOICE_VALUES, check_mirror_options  # no jax import
+        from .config import SolverConfig  # no jax import
 
-        for key, allowed in CHOICE_VALUES.items():
-            if key in self.solver and self.solver[key] not in allowed:
-                raise ValueError(f"{key} must be one of {allowed}, got {self.solver[key]!r}")
-        solver = {**DROP_SOLVER_DEFAULTS, **self.solver}  # mirror_x is on by default here
-        check_mirror_options(solver["mirror_x"], solver.get("neighbour_format", "dense"))
-        from .config import SolverConfig
-
-        # the config's own range checks (viscous_eta2, wall_slip_length, pair_repulsion, …)
-        # before any compute, on a stand-in of the scene's geometry (symmetric box for mirror_x)
+        # SolverConfig's own checks (string choices, mirror options, ranges) before any
+        # compute, on a stand-in of the scene's geometry (a box symmetric in x, as mirror_x
+        # needs); mirror_x is on by default here
+        solver = {**DROP_SOLVER_DEFAULTS, **self.solver}
         SolverConfig(dx=self.dx, n_fluid=1, box=(1.0, 1.0), origin=(-0.5, 0.0), **solver)
 
 

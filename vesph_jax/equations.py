@@ -721,9 +721,9 @@ def pass_two(
         # valid pair has r > 0 (`pair_geometry`), so 1/r is finite.
         r0 = cfg.pair_repulsion_radius * cfg.dx
         close = pr.valid & pr.fj & (pr.r < r0)
-        inv_r = jnp.where(close, 1.0 / jnp.where(close, pr.r, 1.0), 0.0)
+        inv_r = jnp.where(close, 1.0 / jnp.where(close, pr.r, 1.0), 0.0)  # 0 beyond r₀
         mag = (cfg.pair_repulsion / (cfg.dx * m)) * prm.c * prm.c * jnp.square(1.0 - pr.r / r0)
-        mag = jnp.where(close, mag, 0.0) * inv_r
+        mag = mag * inv_r
         fx = fx + mag * pr.dx
         fy = fy + mag * pr.dy
     fx = m * (fx + visc * dvx)
