@@ -182,9 +182,16 @@ def drop_case(
     geometry = eq.dense_pairs if dense else eq.pair_geometry
     pr = timed("pair geometry", lambda x, y, i: geometry(x, y, i, cfg), st.x, st.y, idx)
 
+    # the wall-row window the step reads at this state (`SolverConfig.wall_row_window`)
+    sizes = cfg.wall_row_sizes if dense else ()
+    branch = int(it.wall_branch(idx, cfg, n)) if sizes else 0
+    window = sizes[branch] if branch < len(sizes) else None
+    result["wall_rows_read"] = window if window is not None else cfg.n_wall
+
     def wall_a(x, y, vx, vy, i):
         if dense:
-            wp, _ = eq.dense_wall_pairs(x, y, i, cfg)
+            rows = None if window is None else eq.reached_wall_rows(i, cfg, n, window)[0]
+            wp, _ = eq.dense_wall_pairs(x, y, i, cfg, rows)
         else:
             win, ok = eq.wall_window(i, cfg, n, cfg.wall_pair_capacity)
             wp = eq.pair_geometry(x, y, win, cfg)

@@ -1,6 +1,7 @@
 """What the wall rows that no fluid particle reaches cost the drop step (issue 5's wall lever).
 
     python benchmarks/wall_rows.py [--dx 4e-4] [--half-widths 3 1.5] [--repeats 15] [--tag TAG]
+    python benchmarks/wall_rows.py --windows 0 0.5 [--repeats 21] [--tag TAG]
 
 The half drop (mirror images, the drop's default) on `step_speed.py`'s spreading state, float64,
 with the wall spanning |x| ≤ W d₀ for each W of `--half-widths` (the default W = 3; a narrower
@@ -11,6 +12,10 @@ plus wall passes a and b jitted alone. The step with the narrower wall bounds fr
 compacting the wall rows to the reached ones (a static wall, a list of active rows) could save:
 compaction would add its own gather and scatter. The states differ only in their wall, and
 with it the neighbour list's padding and the order of sums: the runs are not bit-identical.
+With `--windows F …` it instead compares values of `SolverConfig.wall_row_window` on the
+default wall (0: the wall passes read every wall row; the drop default 0.5: windows of 25 % and
+50 % of the rows, holding the reached ones): the same particles and list, results equal to
+round-off (`tests/test_pair_layouts.py`).
 Writes `benchmarks/results/wall_rows_TAG.json`.
 """
 
@@ -48,11 +53,20 @@ def main(argv=None) -> None:
     ap.add_argument("--steps", type=int, default=200)
     ap.add_argument("--warm-steps", type=int, default=600)
     ap.add_argument("--repeats", type=int, default=15)
+    ap.add_argument("--windows", type=float, nargs="+", default=None)
     ap.add_argument("--tag", default="")
     a = ap.parse_args(argv)
     jax.config.update("jax_enable_x64", True)
     cases = []
-    for w in a.half_widths:
+    variants = (
+        [(3.0, f) for f in a.windows]
+        if a.windows is not None
+        else [(w, None) for w in a.half_widths]
+    )
+    for w, f in variants:
+        solver = {"mirror_x": True}
+        if f is not None:
+            solver["wall_row_window"] = f
         c = ss.drop_case(
             a.dx,
             jnp.float64,
@@ -60,10 +74,11 @@ def main(argv=None) -> None:
             a.warm_steps,
             3,
             parts=True,
-            solver={"mirror_x": True},
+            solver=solver,
             scene_kw={"wall_half_width": w},
         )
         c["wall_half_width"] = w
+        c["wall_row_window"] = c["_state"][2].wall_row_window
         c["active_wall_rows"] = active_wall_rows(c)
         cases.append(c)
     rounds = ss._interleaved(cases, a.repeats)
@@ -73,6 +88,8 @@ def main(argv=None) -> None:
         parts = c["parts_ms"]
         row = {
             "wall_half_width": c["wall_half_width"],
+            "wall_row_window": c["wall_row_window"],
+            "wall_rows_read": c["wall_rows_read"],
             "n_fluid": c["n_fluid"],
             "n_wall": c["n_wall"],
             "active_wall_rows": c["active_wall_rows"],
@@ -86,8 +103,9 @@ def main(argv=None) -> None:
         }
         rows.append(row)
         print(
-            f"W = {row['wall_half_width']:g} d0: N_f {row['n_fluid']}, N_w {row['n_wall']} "
-            f"({row['active_wall_rows']} reached), step {row['step_ms']:.3f} ms "
+            f"W = {row['wall_half_width']:g} d0, window {row['wall_row_window']:g}: N_f "
+            f"{row['n_fluid']}, N_w {row['n_wall']} ({row['active_wall_rows']} reached, "
+            f"{row['wall_rows_read']} read), step {row['step_ms']:.3f} ms "
             f"({row['step_over_default']:.3f} x the default), wall a {row['wall_pass_a_ms']:.3f} "
             f"ms, wall b {row['wall_pass_b_ms']:.3f} ms, rebuild {row['rebuild_ms']:.3f} ms"
         )

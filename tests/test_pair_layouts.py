@@ -112,3 +112,77 @@ def test_trajectories_agree(spreading):
         v = np.asarray(getattr(ends[1], name))[:nf]
         spread = np.max(np.abs(u)) + 1e-300
         assert np.max(np.abs(u - v)) <= 1e-8 * spread, name
+
+
+def _evaluate(cfg, st, prm, dt):
+    nb = it.Simulator(cfg, st.n).allocate(st)
+    return jax.jit(lambda s, i, c=cfg: it.evaluate(s, i, prm, c, dt))(st, nb.idx), nb
+
+
+def _leaves_equal(a, b, rtol=1e-13):
+    """Integer and boolean leaves exactly; float leaves to `rtol` of the leaf's largest value
+    (the programs differ, so XLA may contract a product into an FMA in one and not the other:
+    1-ulp differences were seen in float64 with the mirror images)."""
+    for u, v in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
+        u, v = np.asarray(u), np.asarray(v)
+        if not np.issubdtype(u.dtype, np.floating):
+            np.testing.assert_array_equal(u, v)
+            continue
+        assert np.all(np.isfinite(u) == np.isfinite(v))
+        scale = np.max(np.abs(u), initial=0.0) + 1e-300
+        assert np.max(np.abs(u - v), initial=0.0) <= rtol * scale
+
+
+@pytest.mark.parametrize("mirror", [False, True])
+def test_wall_row_windows_change_no_result(spreading, mirror):
+    """`SolverConfig.wall_row_window`: the wall passes read only the wall rows that hold a fluid
+    neighbour. Every rate (wall rows included) and a 40-step trajectory equal those of the
+    passes over every wall row to round-off (1e-13, 1e-10 of each field's largest value); a
+    window too small for the reached rows falls back to every row. The rows read are summed in
+    the same order and a row without a fluid neighbour has no sum either way, so only the
+    compiler's contraction choices can differ."""
+    scene, cfg, st, prm, dt = spreading
+    if mirror:
+        cfg, st = scene.build(jnp.float64, **DROP_SOLVER_DEFAULTS)
+        fluid = jnp.arange(st.n) < cfg.n_fluid
+        st = dataclasses.replace(st, vy=jnp.where(fluid, -scene.impact_speed, 0.0))
+    st, _ = _run(dataclasses.replace(cfg, wall_row_window=0.0), st, prm, dt, 60)
+    full = dataclasses.replace(cfg, wall_row_window=0.0)
+    assert full.wall_row_sizes == ()
+    ref, nb = _evaluate(full, st, prm, dt)
+    for frac, fits in ((0.5, True), (0.02, False)):
+        c = dataclasses.replace(cfg, wall_row_window=frac)
+        sizes = c.wall_row_sizes
+        assert len(sizes) == 2 and sizes[-1] == int(np.ceil(frac * c.n_wall))
+        branch = int(it.wall_branch(nb.idx, c, st.n))
+        # the spreading drop reaches fewer than half of the wall rows and more than 2 %
+        assert (branch < len(sizes)) == fits
+        got, _ = _evaluate(c, st, prm, dt)
+        _leaves_equal(ref, got)
+    ends = [
+        _run(dataclasses.replace(cfg, wall_row_window=f), st, prm, dt, 40)[0] for f in (0.0, 0.5)
+    ]
+    _leaves_equal(ends[0], ends[1], rtol=1e-10)
+
+
+def test_wall_row_window_is_one_switch_for_a_vmapped_batch(spreading):
+    """Under `vmap` the window `branch` passed for the whole batch gives each member its
+    single run's rates (and `batch_step` passes the widest window any member needs)."""
+    _, cfg, st, prm, dt = spreading
+    st, nb = _run(cfg, st, prm, dt, 60)
+    ref, nb = _evaluate(cfg, st, prm, dt)
+    branch = it.wall_branch(nb.idx, cfg, st.n)
+    two = jax.tree.map(lambda a: jnp.stack([a, a]), (st, nb.idx))
+    for b in (branch, jnp.asarray(len(cfg.wall_row_sizes), jnp.int32)):
+        got = jax.jit(
+            jax.vmap(lambda s, i, b=b: it.evaluate(s, i, prm, cfg, dt, b), in_axes=(0, 0))
+        )(*two)
+        _leaves_equal(ref, jax.tree.map(lambda a: a[1], got))
+
+
+@pytest.mark.parametrize("bad", [-0.1, 1.5, float("nan")])
+def test_wall_row_window_range(bad):
+    from vesph_jax.config import SolverConfig
+
+    with pytest.raises(ValueError, match=r"wall_row_window must be in \[0, 1\]"):
+        SolverConfig(dx=1e-3, n_fluid=1, box=(1.0, 1.0), wall_row_window=bad)

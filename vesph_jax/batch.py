@@ -103,7 +103,13 @@ def batch_step(
     else:
         raise ValueError(f"rebuild must be 'map' or 'vmap', got {rebuild!r}")
     nbrs = jax.lax.cond(rebuilt, update, lambda nb: nb, nbrs)
-    s, rates = jax.vmap(lambda st, q, idx, prm: it.advance(st, q, idx, prm, cfg, dt))(
+    # one wall-row window for the batch (the widest any member needs), so that it stays a
+    # switch under the vmap (`integrator.evaluate`)
+    n = sts.x.shape[-1]
+    branch = None
+    if cfg.wall_row_sizes:
+        branch = jnp.max(jax.vmap(lambda idx: it.wall_branch(idx, cfg, n))(nbrs.idx))
+    s, rates = jax.vmap(lambda st, q, idx, prm: it.advance(st, q, idx, prm, cfg, dt, branch))(
         sts, s, nbrs.idx, prms
     )
     return s, nbrs, rates, rebuilt

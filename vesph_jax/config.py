@@ -207,6 +207,15 @@ class SolverConfig:
             (on an undisturbed lattice a top-layer wall particle has 10 fluid neighbours within 2h
             and 15 within the list's 3.5 Δx; the window holds pairs within the list radius); a
             dense list reads `wall_row_slots` fluid neighbours per wall row.
+        wall_row_window: with the dense list, compute the wall passes (ghost velocity,
+            pressure and stress extrapolation) only for the wall rows that hold a fluid
+            neighbour, compacted into a static window of this fraction of the wall rows, or
+            of half of it when that fits (`wall_row_sizes`); a step where more rows are reached
+            computes every row. The results are those of the full passes to round-off (the other rows get
+            no fluid sum either way; `tests/test_pair_layouts.py`). Under `vmap` the window is
+            chosen for the whole batch (`batch.batch_step`). 0 computes every row always; no
+            effect with the OrderedSparse list (its wall window is `wall_pairs_per_particle`)
+            [choice: 0; the drop scene's default 0.5, `drop_run.DROP_SOLVER_DEFAULTS`].
     """
 
     dx: float
@@ -252,6 +261,7 @@ class SolverConfig:
     mirror_x: bool = False
     time_scheme: str = "midpoint"
     compensated_positions: bool = False
+    wall_row_window: float = 0.0
 
     def __post_init__(self):
         for key, allowed in CHOICE_VALUES.items():
@@ -289,6 +299,11 @@ class SolverConfig:
                 f"pair_repulsion must be in [0, 10] (dimensionless: the acceleration at r = 0 in "
                 f"units of c²/Δx), got {self.pair_repulsion}"
             )
+        if not (math.isfinite(self.wall_row_window) and 0 <= self.wall_row_window <= 1):
+            raise ValueError(
+                "wall_row_window must be in [0, 1] (a fraction of the wall rows; 0 reads every "
+                f"row), got {self.wall_row_window}"
+            )
         check_mirror_options(self.mirror_x, self.neighbour_format, self.periodic_x)
         if self.mirror_x:
             if abs(self.origin[0] + 0.5 * self.box[0]) > 1e-9 * self.box[0]:
@@ -317,6 +332,16 @@ class SolverConfig:
         """Fluid-neighbour slots read per wall row of a dense list (`equations.dense_wall_pairs`):
         1.6 × `wall_pairs_per_particle`, room for the compression of an impact."""
         return max(8, math.ceil(1.6 * self.wall_pairs_per_particle))
+
+    @property
+    def wall_row_sizes(self) -> tuple[int, ...]:
+        """Static sizes of the wall-row windows (`wall_row_window`), ascending: a fraction f
+        gives ⌈f N_w / 2⌉ and ⌈f N_w⌉, less any that would hold every wall row; () reads every
+        row always (f = 0, no wall, or the OrderedSparse list)."""
+        if self.wall_row_window <= 0 or self.n_wall == 0 or self.neighbour_format != "dense":
+            return ()
+        sizes = {math.ceil(f * self.wall_row_window * self.n_wall) for f in (0.5, 1.0)}
+        return tuple(sorted(m for m in sizes if 0 < m < self.n_wall))
 
     @property
     def area(self) -> float:

@@ -68,6 +68,7 @@ SOLVER_CHOICES = {
     "mirror_x": bool,
     "time_scheme": str,
     "compensated_positions": bool,
+    "wall_row_window": float,
 }
 #: Scene [choice] items settable with `--set KEY=VALUE` (DropImpact fields).
 SCENE_CHOICES = {
@@ -202,6 +203,10 @@ class RunOptions:
 #: d_min 1.700, s.d. 0.011, session 14), and the Re sweep has no bounce at Re = 2 and
 #: rising bounces at Re = 1, 0.5, 0.2 ("Session 13"). `--set wall_suction=true --set
 #: wall_adhesion=true --set wall_normal_ghost=mirror` restores the wall as is.
+#: The wall passes read only the wall rows the drop reaches (`wall_row_window`, session 22):
+#: at the largest spread the half drop reaches about 40 % of its wall's rows (|x| ≤ 3 d₀), so
+#: windows of 25 % and 50 % of them cover the impact; the results are those of every row
+#: to round-off.
 DROP_SOLVER_DEFAULTS = {
     "wall_suction": False,
     "wall_adhesion": False,
@@ -212,6 +217,7 @@ DROP_SOLVER_DEFAULTS = {
     "artificial_viscosity": 0.3,
     "shift_anticlump": 0.2,
     "mirror_x": True,
+    "wall_row_window": 0.5,
 }
 
 

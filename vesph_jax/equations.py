@@ -95,22 +95,56 @@ def dense_pairs(x, y, idx, cfg: SolverConfig) -> Pairs:
     return _geometry(x, y, rows, idx[:nf], cfg, mirrored="j")
 
 
-def dense_wall_pairs(x, y, idx, cfg: SolverConfig):
+def dense_wall_pairs(x, y, idx, cfg: SolverConfig, rows=None):
     """The wall particles' rows of a jax-md `Dense` (N, K) list as fluid–wall pairs: (pairs, ok).
 
     Same convention as `wall_window`'s pairs (i fluid, j wall), laid out by wall receiver: i has
-    shape (N_w, K_w) and j (N_w, 1). Wall–wall entries are masked out of the list before jax-md
+    shape (R, K_w) and j (R, 1). Wall–wall entries are masked out of the list before jax-md
     compacts each row, so a wall row holds its fluid neighbours in its first slots; only the
     first K_w = `cfg.wall_row_slots` are read. `ok` is False when a wall row has more (the run
     then stops with an error rather than drop pairs).
+
+    `rows`: None for every wall row (R = N_w), or a static-size (R,) array of the wall rows to
+    read (particle indices, `reached_wall_rows`); entries equal to the list's padding index are
+    empty rows. The wall sums (`_reduce`) go to the rows read; the others get no sum, which is
+    what they would get anyway if no fluid particle is in their list row.
     """
     nf, n = cfg.n_fluid, x.shape[0]
     kw = min(idx.shape[1], cfg.wall_row_slots)
-    rows = jnp.arange(nf, n, dtype=idx.dtype)[:, None]
+    ok = wall_rows_fit(idx, cfg, n)
+    if rows is None:
+        rows = jnp.arange(nf, n, dtype=idx.dtype)
+        sub = idx[nf:n, :kw]
+    else:
+        # a padding entry reads the last row, and its pairs do not exist (j is padding)
+        sub = idx[jnp.minimum(rows, n - 1), :kw]
+    return _geometry(x, y, sub, rows[:, None], cfg, mirrored="i"), ok
+
+
+def wall_rows_fit(idx, cfg: SolverConfig, n: int):
+    """False when a wall row of a `Dense` list holds more fluid neighbours than the
+    `cfg.wall_row_slots` that `dense_wall_pairs` reads."""
+    kw = min(idx.shape[1], cfg.wall_row_slots)
     # with mirror images the list holds the N rows of the real particles over 2N points
     # (`neighbours._real_rows_fns`); the wall rows are nf … N−1 either way
-    ok = ~jnp.any(idx[nf:n, kw:] < list_size(n, cfg))
-    return _geometry(x, y, idx[nf:n, :kw], rows, cfg, mirrored="i"), ok
+    return ~jnp.any(idx[cfg.n_fluid : n, kw:] < list_size(n, cfg))
+
+
+def reached_wall_rows(idx, cfg: SolverConfig, n: int, size: int):
+    """The wall rows of a `Dense` list that hold a fluid neighbour: (rows, count).
+
+    `rows` has the static `size`: the particle indices of those rows in ascending order, then
+    the list's padding index; `count` is how many there are (if it exceeds `size`, `rows`
+    holds the first `size` only and the caller must read every row instead). A wall row
+    without a fluid neighbour in the list has no fluid particle within the kernel support,
+    so no fluid particle reads its extrapolated values (the list is symmetric). Wall–wall
+    entries are masked out and rows are compacted, so the first slot tells.
+    """
+    nf = cfg.n_fluid
+    pad = list_size(n, cfg)
+    reached = idx[nf:n, 0] < pad
+    (sel,) = jnp.nonzero(reached, size=size, fill_value=pad - nf)
+    return (sel + nf).astype(idx.dtype), jnp.sum(reached)
 
 
 def list_size(n: int, cfg: SolverConfig) -> int:
@@ -257,9 +291,12 @@ def _reduce(pr: Pairs, n, cols_i, cols_j):
     cols = cols_i if receiver_i else cols_j
     shape = pr.w.shape
     sums = jnp.stack(row_sums(tuple(jnp.broadcast_to(c, shape) for c in cols)), axis=-1)
-    rows = sums.shape[0]
-    pad = ((0, n - rows), (0, 0)) if receiver_i else ((n - rows, 0), (0, 0))
-    return jnp.pad(sums, pad)
+    if receiver_i:
+        return jnp.pad(sums, ((0, n - sums.shape[0]), (0, 0)))
+    # wall rows (`dense_wall_pairs`), all of them or a selection: sj[:, 0] is the row's index,
+    # or padding (dropped) where its first slot is empty, whose sums are 0 anyway
+    out = jnp.zeros((n, sums.shape[-1]), sums.dtype)
+    return out.at[pr.sj[:, 0]].set(sums, mode="drop")
 
 
 def pressure(rho, prm: FluidParams):
@@ -944,6 +981,8 @@ __all__ = [
     "pair_geometry",
     "dense_pairs",
     "dense_wall_pairs",
+    "reached_wall_rows",
+    "wall_rows_fit",
     "pass_one",
     "wall_window",
     "wall_velocity",

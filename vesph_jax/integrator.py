@@ -43,6 +43,7 @@ box. `simulate` checks after every chunk, reallocates and redoes the chunk on ov
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import time
 from collections.abc import Callable
@@ -198,15 +199,22 @@ def midpoint_positions(st: ParticleState, cfg: SolverConfig, dt):
 
 
 def _pairs(x, y, idx, cfg: SolverConfig, n: int):
-    """Fluid rows and fluid–wall pairs of the list at positions (x, y): (pairs, wall pairs, ok)."""
-    if cfg.neighbour_format == "dense":
-        pr = eq.dense_pairs(x, y, idx, cfg)
-        wp, ok = eq.dense_wall_pairs(x, y, idx, cfg)
-    else:
-        pr = eq.pair_geometry(x, y, idx, cfg)
-        win, ok = eq.wall_window(idx, cfg, n, cfg.wall_pair_capacity)
-        wp = eq.pair_geometry(x, y, win, cfg)
-    return pr, wp, ok
+    """OrderedSparse list: the pairs and its fluid–wall window at positions (x, y): (pairs, wall
+    pairs, ok)."""
+    pr = eq.pair_geometry(x, y, idx, cfg)
+    win, ok = eq.wall_window(idx, cfg, n, cfg.wall_pair_capacity)
+    return pr, eq.pair_geometry(x, y, win, cfg), ok
+
+
+def wall_branch(idx, cfg: SolverConfig, n: int):
+    """Which wall-row window a step with the dense list `idx` reads (`SolverConfig.wall_row_window`):
+    0 for the smallest of `cfg.wall_row_sizes` that holds every wall row with a fluid
+    neighbour, …, len(sizes) for every row. An int32 scalar; None when there are no windows."""
+    sizes = cfg.wall_row_sizes
+    if not sizes:
+        return None
+    _, count = eq.reached_wall_rows(idx, cfg, n, sizes[-1])
+    return sum((count > m).astype(jnp.int32) for m in sizes)
 
 
 def constitutive_step(st: ParticleState, k, prm: FluidParams, cfg: SolverConfig, dt):
@@ -225,7 +233,7 @@ def constitutive_step(st: ParticleState, k, prm: FluidParams, cfg: SolverConfig,
     return update(*tau, *k, dt, prm)
 
 
-def evaluate(st: ParticleState, idx, prm: FluidParams, cfg: SolverConfig, dt) -> Rates:
+def evaluate(st: ParticleState, idx, prm: FluidParams, cfg: SolverConfig, dt, branch=None) -> Rates:
     """Rates of a drifted state (positions x^{n+1}, velocities v^{n+½}, ρⁿ, τⁿ); ρ and τ are
     advanced by `dt` before the force is evaluated (see `equations` for the passes).
 
@@ -236,18 +244,55 @@ def evaluate(st: ParticleState, idx, prm: FluidParams, cfg: SolverConfig, dt) ->
     ṽ^{n+1} = v^{n+½} + ½Δt aⁿ in its viscous term: second order (module docstring). The
     detection sums (ρ*, C, ∇C, B) come from pass 1 in both; the minimum pair distance is taken
     at x^{n+1}.
+
+    `branch`: which wall-row window the wall passes read (`wall_branch`, an int32 scalar);
+    None computes it from `idx`. A batch passes one for all its members, so that under `vmap`
+    the window stays a switch instead of a select of every window.
     """
     n = st.x.shape[0]
     fluid = jnp.arange(n) < cfg.n_fluid
-    pr, wp, ok = _pairs(st.x, st.y, idx, cfg, n)
     mid = cfg.time_scheme == "midpoint"
-    if mid:
-        xm, ym = midpoint_positions(st, cfg, dt)
-        pr1, wp1, ok1 = _pairs(xm, ym, idx, cfg, n)
-        ok = ok & ok1
+    xm, ym = midpoint_positions(st, cfg, dt) if mid else (st.x, st.y)
+    if cfg.neighbour_format == "dense":
+        pr = eq.dense_pairs(st.x, st.y, idx, cfg)
+        pr1 = eq.dense_pairs(xm, ym, idx, cfg) if mid else pr
+        ok = eq.wall_rows_fit(idx, cfg, n)
+        sizes = cfg.wall_row_sizes
+        row_sets: list = [None]
+        if sizes:
+            # the wall passes read only the wall rows with a fluid neighbour, in the smallest
+            # static window that holds them (`SolverConfig.wall_row_window`)
+            sel, _ = eq.reached_wall_rows(idx, cfg, n, sizes[-1])
+            row_sets = [sel[:m] for m in sizes] + [None]
+            if branch is None:
+                branch = wall_branch(idx, cfg, n)
+
+        def wall_pairs(at, rows):
+            x, y = (xm, ym) if at == "mid" else (st.x, st.y)
+            return eq.dense_wall_pairs(x, y, idx, cfg, rows)[0]
     else:
-        pr1, wp1 = pr, wp
-    wv1 = eq.wall_velocity(wp1, st.vx, st.vy, cfg)
+        pr, wp, ok = _pairs(st.x, st.y, idx, cfg, n)
+        if mid:
+            pr1, wp1, ok1 = _pairs(xm, ym, idx, cfg, n)
+            ok = ok & ok1
+        else:
+            pr1, wp1 = pr, wp
+        row_sets = [None]
+
+        def wall_pairs(at, rows):
+            return wp1 if at == "mid" else wp
+
+    def on_wall_rows(fn, *args):
+        # `fn(rows, *args)` on the window `branch` picks (a switch, so only that one is
+        # computed; `branch` is the same for every member of a batch), or on every row
+        if len(row_sets) == 1:
+            return fn(None, *args)
+        return jax.lax.switch(branch, [functools.partial(fn, r) for r in row_sets], *args)
+
+    def ghost_velocity(rows, vx, vy):
+        return eq.wall_velocity(wall_pairs("mid", rows), vx, vy, cfg)
+
+    wv1 = on_wall_rows(ghost_velocity, st.vx, st.vy)
     detection = cfg.free_surface or cfg.shifting or cfg.gradient_correction
     # the midpoint density ρⁿ + ½Δt (dρ/dt)^{n−½} in the volumes and the δ-term of pass 1:
     # with ρⁿ there, the step stays first order (benchmarks/results/README.md, "Session 9")
@@ -267,10 +312,16 @@ def evaluate(st: ParticleState, idx, prm: FluidParams, cfg: SolverConfig, dt) ->
         hdt = 0.5 * dt
         vx2 = jnp.where(fluid, st.vx + hdt * st.ax, 0.0)
         vy2 = jnp.where(fluid, st.vy + hdt * st.ay, 0.0)
-        wv = eq.wall_velocity(wp, vx2, vy2, cfg)
     else:
-        wv = wv1
-    mg = eq.wall_pressure(wp, wv, rho, txx, txy, tyy, prm, cfg)
+        vx2, vy2 = st.vx, st.vy
+
+    def wall_fields(rows, vx2, vy2, rho, txx, txy, tyy):
+        wp = wall_pairs("end", rows)
+        # "midpoint": ghost velocities again at x^{n+1} from the predicted v^{n+1}
+        wv = eq.wall_velocity(wp, vx2, vy2, cfg) if mid else wv1
+        return eq.wall_pressure(wp, wv, rho, txx, txy, tyy, prm, cfg)
+
+    mg = on_wall_rows(wall_fields, vx2, vy2, rho, txx, txy, tyy)
     nrm = eq.surface_normals(p1, prm, cfg, n) if cfg.free_surface else None
     mu = eq.laplacian_viscosity(prm)
     p2 = eq.pass_two(pr, mg, nrm, st.surface, mu, prm, cfg, need_gradients=cfg.shifting)
@@ -426,13 +477,22 @@ def drift(st: ParticleState, cfg: SolverConfig, dt) -> ParticleState:
     return _wrap(s, cfg)
 
 
-def advance(st: ParticleState, s: ParticleState, idx, prm: FluidParams, cfg: SolverConfig, dt):
-    """Steps 3–6 on the drifted state `s` with the (updated) neighbour index array `idx`.
+def advance(
+    st: ParticleState,
+    s: ParticleState,
+    idx,
+    prm: FluidParams,
+    cfg: SolverConfig,
+    dt,
+    branch=None,
+):
+    """Steps 3–6 on the drifted state `s` with the (updated) neighbour index array `idx`
+    (`branch`: `evaluate`'s).
 
     Returns (state at n+1, rates)."""
     fluid = jnp.arange(st.n) < cfg.n_fluid
     hdt = 0.5 * dt
-    rates = evaluate(s, idx, prm, cfg, dt)
+    rates = evaluate(s, idx, prm, cfg, dt, branch)
     v_half = (s.vx, s.vy)  # the drift's v^{n+½}, for `shift_speed_time="midpoint"`
     p2 = rates.p2
     txx, txy, tyy = rates.tau
