@@ -136,7 +136,7 @@ def _leaves_equal(a, b, rtol=1e-13):
 @pytest.mark.parametrize("mirror", [False, True])
 def test_wall_row_windows_change_no_result(spreading, mirror):
     """`SolverConfig.wall_row_window`: the wall passes read only the wall rows that hold a fluid
-    neighbour. Every rate (wall rows included) and a 40-step trajectory equal those of the
+    neighbour. Every rate (wall rows included) and a 60-step trajectory equal those of the
     passes over every wall row to round-off (1e-13, 1e-10 of each field's largest value); a
     window too small for the reached rows falls back to every row. The rows read are summed in
     the same order and a row without a fluid neighbour has no sum either way, so only the
@@ -146,9 +146,13 @@ def test_wall_row_windows_change_no_result(spreading, mirror):
         cfg, st = scene.build(jnp.float64, **DROP_SOLVER_DEFAULTS)
         fluid = jnp.arange(st.n) < cfg.n_fluid
         st = dataclasses.replace(st, vy=jnp.where(fluid, -scene.impact_speed, 0.0))
-    st, _ = _run(dataclasses.replace(cfg, wall_row_window=0.0), st, prm, dt, 60)
     full = dataclasses.replace(cfg, wall_row_window=0.0)
     assert full.wall_row_sizes == ()
+    # 60 steps from first contact with either: the same trajectory (the window is read from
+    # the first step on); the state reached is where the rates are compared
+    ends = [_run(dataclasses.replace(cfg, wall_row_window=f), st, prm, dt, 60)[0] for f in (0, 0.5)]
+    _leaves_equal(ends[0], ends[1], rtol=1e-10)
+    st = ends[0]
     ref, nb = _evaluate(full, st, prm, dt)
     for frac, fits in ((0.5, True), (0.02, False)):
         c = dataclasses.replace(cfg, wall_row_window=frac)
@@ -159,10 +163,6 @@ def test_wall_row_windows_change_no_result(spreading, mirror):
         assert (branch < len(sizes)) == fits
         got, _ = _evaluate(c, st, prm, dt)
         _leaves_equal(ref, got)
-    ends = [
-        _run(dataclasses.replace(cfg, wall_row_window=f), st, prm, dt, 40)[0] for f in (0.0, 0.5)
-    ]
-    _leaves_equal(ends[0], ends[1], rtol=1e-10)
 
 
 def test_wall_row_window_is_one_switch_for_a_vmapped_batch(spreading):
