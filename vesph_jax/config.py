@@ -211,11 +211,13 @@ class SolverConfig:
             pressure and stress extrapolation) only for the wall rows that hold a fluid
             neighbour, compacted into a static window of this fraction of the wall rows, or
             of half of it when that fits (`wall_row_sizes`); a step where more rows are reached
-            computes every row. The results are those of the full passes to round-off (the other rows get
-            no fluid sum either way; `tests/test_pair_layouts.py`). Under `vmap` the window is
-            chosen for the whole batch (`batch.batch_step`). 0 computes every row always; no
-            effect with the OrderedSparse list (its wall window is `wall_pairs_per_particle`)
-            [choice: 0; the drop scene's default 0.5, `drop_run.DROP_SOLVER_DEFAULTS`].
+            computes every row. The results are those of the full passes to round-off (the
+            other rows get no fluid sum either way; `tests/test_pair_layouts.py`; the float64
+            validation run is bit-identical, results README "Sessions 22–24"). Under `vmap`
+            the window is chosen for the whole batch (`batch.batch_step`). 0 computes every
+            row always; no effect with the OrderedSparse list (its wall window is
+            `wall_pairs_per_particle`) [choice: 0; the drop scene's default 0.5,
+            `drop_run.DROP_SOLVER_DEFAULTS`].
     """
 
     dx: float
