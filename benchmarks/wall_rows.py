@@ -4,7 +4,8 @@
     python benchmarks/wall_rows.py --windows 0 0.5 [--repeats 21] [--tag TAG]
 
 The half drop (mirror images, the drop's default) on `step_speed.py`'s spreading state, float64,
-with the wall spanning |x| ≤ W d₀ for each W of `--half-widths` (the default W = 3; a narrower
+with the wall spanning |x| ≤ W d₀ for each W of `--half-widths` (every wall row read:
+`wall_row_window=0`, as in session 18; the default W = 3; a narrower
 wall has fewer wall particles, all other particles and pairs the same as long as the drop does
 not reach the wall's end). It counts the wall rows that hold a fluid neighbour at the timed
 state and times the whole step of each W in interleaved rounds (`step_speed._interleaved`),
@@ -64,9 +65,8 @@ def main(argv=None) -> None:
         else [(w, None) for w in a.half_widths]
     )
     for w, f in variants:
-        solver = {"mirror_x": True}
-        if f is not None:
-            solver["wall_row_window"] = f
+        # the half-width mode times every wall row (as session 18 did, before the window)
+        solver = {"mirror_x": True, "wall_row_window": 0.0 if f is None else f}
         c = ss.drop_case(
             a.dx,
             jnp.float64,

@@ -149,6 +149,8 @@ def test_accuracy_sets_dx_for_the_runs_precision(tmp_path):
     # choices that change neither the model nor the diagnostics are allowed
     opts, _, _ = _options(["run", "--accuracy", "0.99", "--set", "chunk_steps=500", "--out", out])
     assert opts.chunk_steps == 500
+    opts, _, _ = _options(["run", "--accuracy", "0.99", "--set", "wall_row_window=0", "--out", out])
+    assert opts.solver["wall_row_window"] == 0.0
 
 
 @pytest.mark.parametrize(

@@ -267,6 +267,20 @@ def test_stored_configuration_keeps_the_session_21_choices():
     assert solver["pair_repulsion"] == 0.0 and solver["shift_speed_time"] == "end"
 
 
+def test_stored_configuration_without_wall_row_window_reads_every_row():
+    """A file from before `wall_row_window` (session 24) reads as the program that wrote it,
+    every wall row (0); a stored window is kept."""
+    from vesph_jax import runfile
+    from vesph_jax.drop_run import RunOptions
+
+    flags, settings = runfile.resolved(RunOptions(solver={"wall_row_window": 0.25}))
+    _, back = runfile.stored_configuration(runfile.to_text(flags, settings), "new.h5")
+    assert runfile.options_from(flags, back).solver["wall_row_window"] == 0.25
+    del settings["wall_row_window"]
+    _, back = runfile.stored_configuration(runfile.to_text(flags, settings), "old.h5")
+    assert runfile.options_from(flags, back).solver["wall_row_window"] == 0.0
+
+
 def test_asymmetric_gravity_and_whole_wall_are_refused():
     import dataclasses
 

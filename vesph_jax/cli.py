@@ -442,7 +442,8 @@ def _given(tokens: list[str], flag: str) -> bool:
 #: run keys of `--set` that change neither the model nor the diagnostics (the rest must stay at
 #: the drop's defaults for `--accuracy`; `save_every` sets the grid d_max and d_min are read on
 #: and rounds Δt to it)
-_ACCURACY_FREE = {"chunk_steps"}
+# choices that change neither the model nor the diagnostics (beyond round-off): the front holds
+_ACCURACY_FREE = {"chunk_steps", "wall_row_window"}
 
 
 def _apply_accuracy(args, opts) -> None:

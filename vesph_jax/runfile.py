@@ -177,7 +177,9 @@ def stored_configuration(text: str, source: str) -> tuple[dict, dict]:
     `time_scheme` existed (session 9) ran the first-order step: a missing key means
     `time_scheme = "end"`, and files written before `shift_anticlump_form` (session 20)
     ran Lind's form: `"lind"`; files before `pair_repulsion` and `shift_speed_time`
-    (session 21) ran without the first and with the end-of-step speed: 0 and `"end"`.
+    (session 21) ran without the first and with the end-of-step speed: 0 and `"end"`; files
+    before `wall_row_window` (session 24) read every wall row: 0 (the same results to
+    round-off, and the same program as the run that wrote them).
     """
     flags, settings = parse_text(text, source)
     settings.setdefault("mirror_x", False)
@@ -185,6 +187,7 @@ def stored_configuration(text: str, source: str) -> tuple[dict, dict]:
     settings.setdefault("shift_anticlump_form", "lind")
     settings.setdefault("pair_repulsion", 0.0)
     settings.setdefault("shift_speed_time", "end")
+    settings.setdefault("wall_row_window", 0.0)
     return flags, settings
 
 
