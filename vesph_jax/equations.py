@@ -135,10 +135,11 @@ def reached_wall_rows(idx, cfg: SolverConfig, n: int, size: int):
 
     `rows` has the static `size`: the particle indices of those rows in ascending order, then
     the list's padding index; `count` is how many there are (if it exceeds `size`, `rows`
-    holds the first `size` only and the caller must read every row instead). A wall row
-    without a fluid neighbour in the list has no fluid particle within the kernel support,
-    so no fluid particle reads its extrapolated values (the list is symmetric). Wall–wall
-    entries are masked out and rows are compacted, so the first slot tells.
+    holds the first `size` only and the caller must read every row instead). A wall row's
+    sums come from its own row only, so a row without a fluid neighbour gets the empty sums
+    whether it is read or not (`_reduce` leaves them 0): skipping it changes no value a fluid
+    particle reads. Wall–wall entries are masked out and rows are compacted, so the first
+    slot tells.
     """
     nf = cfg.n_fluid
     pad = list_size(n, cfg)

@@ -213,7 +213,11 @@ def wall_branch(idx, cfg: SolverConfig, n: int):
     sizes = cfg.wall_row_sizes
     if not sizes:
         return None
-    _, count = eq.reached_wall_rows(idx, cfg, n, sizes[-1])
+    return _window_of(eq.reached_wall_rows(idx, cfg, n, sizes[-1])[1], sizes)
+
+
+def _window_of(count, sizes):
+    # the number of window sizes that `count` reached rows exceed
     return sum((count > m).astype(jnp.int32) for m in sizes)
 
 
@@ -262,10 +266,10 @@ def evaluate(st: ParticleState, idx, prm: FluidParams, cfg: SolverConfig, dt, br
         if sizes:
             # the wall passes read only the wall rows with a fluid neighbour, in the smallest
             # static window that holds them (`SolverConfig.wall_row_window`)
-            sel, _ = eq.reached_wall_rows(idx, cfg, n, sizes[-1])
+            sel, count = eq.reached_wall_rows(idx, cfg, n, sizes[-1])
             row_sets = [sel[:m] for m in sizes] + [None]
             if branch is None:
-                branch = wall_branch(idx, cfg, n)
+                branch = _window_of(count, sizes)
 
         def wall_pairs(at, rows):
             x, y = (xm, ym) if at == "mid" else (st.x, st.y)
