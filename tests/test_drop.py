@@ -199,5 +199,5 @@ def test_gradient_finite_from_rest():
         )
         return jnp.sum(snaps["y"]) + jnp.sum(mons.vmax) + jnp.sum(mons.min_eig)
 
-    g = jax.grad(loss)(jnp.asarray(1.0))
+    g = jax.jit(jax.grad(loss))(jnp.asarray(1.0))
     assert np.isfinite(float(g))

@@ -87,17 +87,18 @@ def test_forward_reverse_and_central_difference_agree():
     """dL/d ln Wi of the fit loss: jvp = grad (1e-8) and = float64 central differences (1e-4)
     with shifting off (no surface flag can flip between the perturbed runs)."""
     obs = Observation([0.1, 0.2, 0.3], [1.2, 1.35, 1.4], [0.0, 0.0, 0.0])
-    g = {}
+    g, probs = {}, {}
     for mode in ("forward", "reverse", "reverse-nested"):
-        prob = FitProblem(_opts(shifting=False, t_end=0.3), obs, gradient=mode)
-        ev = prob.evaluate({"wi": 0.7})
-        g[mode] = float(ev.grad[0])
+        probs[mode] = FitProblem(_opts(shifting=False, t_end=0.3), obs, gradient=mode)
+        g[mode] = float(probs[mode].evaluate({"wi": 0.7}).grad[0])
     np.testing.assert_allclose(g["reverse"], g["forward"], rtol=1e-8)
     np.testing.assert_allclose(g["reverse-nested"], g["forward"], rtol=1e-8)
-    f = prob.loss_fn()
+    # the central difference of the loss values (the primal outputs of the forward-mode
+    # program, already compiled; a forward-only program would give them to round-off)
     t0 = math.log(0.7)
     eps = 1e-4
-    fd = (float(f(jnp.array([t0 + eps]))) - float(f(jnp.array([t0 - eps])))) / (2 * eps)
+    loss = [probs["forward"].evaluate({"wi": math.exp(t0 + s * eps)}).loss for s in (1, -1)]
+    fd = (loss[0] - loss[1]) / (2 * eps)
     assert abs(fd - g["forward"]) <= 1e-4 * abs(fd), (fd, g)
     assert abs(fd) > 0
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -171,9 +172,10 @@ def test_background_pressure_enters_the_stress():
     prm = lay.params(jnp.float64, lam=0.025, beta=0.1, gx=0.0, gy=0.0)
     st = st.__class__(**{**st.__dict__, "rho": st.rho * (1.0 + 1e-3 * np.cos(st.y / 0.003))})
     mg = []
+    evaluate = jax.jit(integrator.evaluate, static_argnames="cfg")  # one program, not one per op
     for cfg in (cfg0, cfg1):
         nbrs = Simulator(cfg, st.n).allocate(st)
-        mg.append(integrator.evaluate(st, nbrs.idx, prm, cfg, jnp.zeros((), st.x.dtype)).mg)
+        mg.append(evaluate(st, nbrs.idx, prm, cfg=cfg, dt=jnp.zeros((), st.x.dtype)).mg)
     near = np.asarray(mg[0].rho) != 1000.0  # wall rows with fluid near, and all fluid rows
     nf = cfg0.n_fluid
     np.testing.assert_allclose(np.asarray(mg[1].p)[:nf], np.asarray(mg[0].p)[:nf] + 10.0, atol=1e-9)

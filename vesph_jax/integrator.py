@@ -456,6 +456,10 @@ def _wrap(st: ParticleState, cfg: SolverConfig) -> ParticleState:
     return dataclasses.replace(st, x=x)
 
 
+# jitted (`cfg` static) so that a call outside jit compiles one program rather than each of the
+# evaluation's few hundred operations on its own (~30 ms each on this CPU; nothing changes inside
+# an outer jit, grad or vmap, which inline it)
+@functools.partial(jax.jit, static_argnames=("cfg",))
 def initialise(st: ParticleState, nbrs, prm: FluidParams, cfg: SolverConfig) -> ParticleState:
     """Fill the stored acceleration, dρ/dt and surface flags of a fresh state (one evaluation,
     Δt = 0)."""
@@ -646,6 +650,8 @@ def save_interval(
     return st, nbrs, mon, snap
 
 
+# jitted for the reason `initialise` is (the static arguments change the program)
+@functools.partial(jax.jit, static_argnames=("cfg", "steps_per_save", "n_saves", "checkpoint"))
 def rollout(
     st: ParticleState,
     nbrs,

@@ -115,19 +115,24 @@ def _real_rows_fns(cfg: SolverConfig, n: int):
         col = jnp.where(ok, count - 1, k)
         return jnp.full((n, k), m, jnp.int32).at[row, col].set(ids, mode="drop")
 
+    # the allocation runs outside jit: compiled, its candidates and compaction are one program
+    # each (per capacity) instead of one per operation
+    candidates_jit = jax.jit(candidates)
+    compact_jit = jax.jit(compact, static_argnums=3)
+
     def list_fn(pos, nbrs=None, extra_capacity: int = 0):
         if pos.shape[0] != m:
             raise ValueError(f"mirrored list: expected {m} points (N and images), got {pos.shape}")
         if nbrs is None:
             cl = None if cells is None else cells.allocate(pos, extra_capacity=extra_capacity)
-            ids, ok, count = candidates(pos, cl)
+            ids, ok, count = candidates_jit(pos, cl)
             occupancy = int(jnp.max(count[:, -1]))
             k = min(int(occupancy * mult + extra_capacity), ids.shape[1], m - 1)
             err = partition.PartitionError(jnp.zeros((), jnp.uint8))
             if cl is not None:
                 err = err.update(partition.PEC.CELL_LIST_OVERFLOW, cl.did_buffer_overflow)
             return partition.NeighborList(
-                compact(ids, ok, count, k),
+                compact_jit(ids, ok, count, k),
                 pos,
                 err.update(partition.PEC.NEIGHBOR_LIST_OVERFLOW, occupancy > k),
                 None if cl is None else cl.cell_capacity,
