@@ -229,6 +229,14 @@ class BatchSimulator:
         self._cache: dict = {}
         self._templates: dict = {}
 
+        # a member's list rebuilt in another's buffers, compiled once per capacity: outside jit
+        # the rebuild's `lax.cond` would compile anew for every member (~0.5 s each, this CPU)
+        def rebuild_in(nb, pos):
+            nb = force_rebuild(nb, pos, cfg)
+            return nb, did_overflow(nb)
+
+        self._rebuild_in = jax.jit(rebuild_in)
+
     def mesh(self):
         """The one-axis ("batch") mesh the members are spread over, or None (`member_mesh`)."""
         return member_mesh(self.batch)
@@ -253,12 +261,12 @@ class BatchSimulator:
         for _ in range(max_tries):
             template = self.fns.allocate(pos[worst], extra_capacity=extra)
             # every member's list rebuilt in the template's buffers (one capacity for the batch)
-            lists = [
-                force_rebuild(template, p, cfg) if k != worst else template
+            built = [
+                self._rebuild_in(template, p) if k != worst else (template, False)
                 for k, p in enumerate(pos)
             ]
-            if not any(bool(did_overflow(nb)) for nb in lists):
-                return stack(lists), extra
+            if not any(bool(over) for _, over in built):
+                return stack([nb for nb, _ in built]), extra
             extra += max(1, int(np.ceil(0.25 * template.max_occupancy / self.n)))
         raise it.SimulationError(it.ERR_OVERFLOW, 0, 0.0, "(allocating the batch's lists)")
 

@@ -531,7 +531,7 @@ class FitResult:
     start: dict
     converged: bool
     message: str
-    history: list  # per iteration: iter, params, loss, grad, wall
+    history: list  # per iteration: iter, params, loss, grad, wall; then the fitted values' run
     n_simulations: int  # rollouts run (a forward-mode value+gradient counts as one)
     wall: float  # seconds, compile included
     model_T: np.ndarray
@@ -663,13 +663,15 @@ def fit(
         )
     final = problem.values(theta)
     try:
-        ev_final = problem.evaluate(final, with_grad=False)
+        # with the gradient: the program the iterations compiled (a forward-only one would be
+        # compiled for this run alone), and the final row says how flat the loss is there
+        ev_final = problem.evaluate(final)
         history.append(
             {
                 "iter": len(history),
                 **final,
                 "loss": ev_final.loss,
-                "grad": None,
+                "grad": ev_final.grad.tolist(),
                 "wall": time.perf_counter() - t_start,
             }
         )
