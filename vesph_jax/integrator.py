@@ -462,7 +462,7 @@ def _wrap(st: ParticleState, cfg: SolverConfig) -> ParticleState:
 @functools.partial(jax.jit, static_argnames=("cfg",))
 def initialise(st: ParticleState, nbrs, prm: FluidParams, cfg: SolverConfig) -> ParticleState:
     """Fill the stored acceleration, dρ/dt and surface flags of a fresh state (one evaluation,
-    Δt = 0)."""
+    Δt = 0). Jitted with `cfg` static."""
     fluid = jnp.arange(st.n) < cfg.n_fluid
     rates = evaluate(st, nbrs.idx, prm, cfg, jnp.zeros((), st.x.dtype))
     return dataclasses.replace(
@@ -676,6 +676,8 @@ def rollout(
     (`simulate`, or `allocate_neighbours` with spare capacity) and check the returned monitor's
     `err` (use `raise_if_failed` inside jit to make overflow a loud error).
     Returns (final state, final list, monitors [n_saves], snapshots [n_saves, n_fluid]).
+    Jitted with `cfg`, `steps_per_save`, `n_saves` and `checkpoint` static (keywords for the
+    last three): a new Δt, v_bound or `FluidParams` reuses the program.
     """
 
     def interval(carry, _):
