@@ -21,3 +21,5 @@ def test_reference_lists_every_module():
     assert found <= set(apidoc.MODULES), sorted(found - set(apidoc.MODULES))
     text = apidoc.markdown()
     assert "### `def fit(" in text and "### `class FitProblem(" in text
+    # jitted functions are listed too, with their own signatures
+    assert "### `def rollout(st: 'ParticleState', nbrs" in text and "### `def initialise(" in text

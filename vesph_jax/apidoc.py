@@ -44,7 +44,10 @@ def _public(mod):
     for name, obj in vars(mod).items():
         if names is not None and name not in names:
             continue
-        if name.startswith("_") or not (inspect.isfunction(obj) or inspect.isclass(obj)):
+        # a jitted function (`jax.jit` wraps it, `__wrapped__` set) is listed as its function
+        if name.startswith("_") or not (
+            inspect.isfunction(inspect.unwrap(obj)) or inspect.isclass(obj)
+        ):
             continue
         if getattr(obj, "__module__", None) != mod.__name__:
             continue  # imported from elsewhere

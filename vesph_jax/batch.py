@@ -229,8 +229,10 @@ class BatchSimulator:
         self._cache: dict = {}
         self._templates: dict = {}
 
-        # a member's list rebuilt in another's buffers, compiled once per capacity: outside jit
-        # the rebuild's `lax.cond` would compile anew for every member (~0.5 s each, this CPU)
+        # a member's list rebuilt in another's buffers, compiled once per list template (per
+        # capacity with the mirrored list; jax-md's own list is a new template at each
+        # allocation): outside jit the rebuild's `lax.cond` would compile anew for every member
+        # (~0.5 s each, this CPU)
         def rebuild_in(nb, pos):
             nb = force_rebuild(nb, pos, cfg)
             return nb, did_overflow(nb)

@@ -457,8 +457,8 @@ def _wrap(st: ParticleState, cfg: SolverConfig) -> ParticleState:
 
 
 # jitted (`cfg` static) so that a call outside jit compiles one program rather than each of the
-# evaluation's few hundred operations on its own (~30 ms each on this CPU; nothing changes inside
-# an outer jit, grad or vmap, which inline it)
+# evaluation's few hundred operations on its own (~30 ms each on this CPU; inside an outer jit,
+# grad or vmap it is a nested call, which XLA inlines)
 @functools.partial(jax.jit, static_argnames=("cfg",))
 def initialise(st: ParticleState, nbrs, prm: FluidParams, cfg: SolverConfig) -> ParticleState:
     """Fill the stored acceleration, dρ/dt and surface flags of a fresh state (one evaluation,
